@@ -1,0 +1,165 @@
+"""The sample packet: what an agent tells its peers when its event trigger fires.
+
+Wire format, version 1: 48 bytes, little-endian, ``struct`` format ``<4sBBHHHIdddd``::
+
+    offset size field      meaning
+    0      4    magic      b"ETCS"
+    4      1    version    1
+    5      1    kind       0 = sample (event or periodic), 1 = resend of the latest sample
+    6      2    sender     vehicle id j (1..65535), must match the tx/<j> key it came on
+    8      2    dest       0 = every active out-neighbour, else the one receiver id it is for
+    10     2    reserved   0
+    12     4    seq        per-sender sample number, starts at 1, +1 per new sample
+    16     8    t_k        mission time of the sample (s)
+    24     8    gamma      gamma_j(t_k)
+    32     8    gamma_dot  gamma_j'(t_k)
+    40     8    t_send     mission time of this transmission (s), >= t_k
+
+A receiver validates every packet (:func:`decode` then :class:`SampleFilter`) and drops, with a counted
+reason, anything of the wrong size, magic or version, non-finite values, a sender that does not match
+the key, a stamp too far in the future or before the mission, and replays or out-of-order sequence
+numbers.  Resends of the sample last accepted are counted as duplicates, not as rejections.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import Counter
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+MAGIC = b"ETCS"
+VERSION = 1
+_FMT = struct.Struct("<4sBBHHHIdddd")
+SIZE = _FMT.size
+
+
+class Kind(IntEnum):
+    SAMPLE = 0
+    RESEND = 1
+
+
+class PacketError(ValueError):
+    """A packet that fails validation; ``reason`` is a short counter key."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Sample:
+    """``(t_k, gamma_j(t_k), gamma_j'(t_k))`` of sender j, number ``seq``."""
+
+    sender: int
+    seq: int
+    t_k: float
+    gamma: float
+    gamma_dot: float
+
+
+@dataclass(frozen=True)
+class Packet:
+    sample: Sample
+    t_send: float
+    dest: int = 0
+    kind: Kind = Kind.SAMPLE
+
+
+def encode(p: Packet) -> bytes:
+    s = p.sample
+    return _FMT.pack(
+        MAGIC,
+        VERSION,
+        int(p.kind),
+        s.sender,
+        p.dest,
+        0,
+        s.seq,
+        s.t_k,
+        s.gamma,
+        s.gamma_dot,
+        p.t_send,
+    )
+
+
+def decode(data: bytes) -> Packet:
+    """Parse and check the self-contained rules (size, magic, version, kind, ids, finiteness)."""
+    if len(data) != SIZE:
+        raise PacketError("size", f"{len(data)} bytes, expected {SIZE}")
+    magic, version, kind, sender, dest, _res, seq, t_k, gamma, gamma_dot, t_send = _FMT.unpack(data)
+    if magic != MAGIC:
+        raise PacketError("magic", f"{magic!r}")
+    if version != VERSION:
+        raise PacketError("version", f"version {version}, this build speaks {VERSION}")
+    if kind not in (Kind.SAMPLE, Kind.RESEND):
+        raise PacketError("kind", f"kind {kind}")
+    if sender == 0 or seq == 0:
+        raise PacketError("ids", f"sender {sender}, seq {seq} (both must be >= 1)")
+    if not all(math.isfinite(v) for v in (t_k, gamma, gamma_dot, t_send)):
+        raise PacketError(
+            "non_finite", f"t_k={t_k} gamma={gamma} gamma_dot={gamma_dot} t_send={t_send}"
+        )
+    if t_send < t_k:
+        raise PacketError("stamp_order", f"t_send {t_send} before t_k {t_k}")
+    return Packet(Sample(sender, seq, t_k, gamma, gamma_dot), t_send, dest, Kind(kind))
+
+
+@dataclass
+class SampleFilter:
+    """Receiver-side rules that need context: the key's sender id, the mission clock, and per-sender
+    sequence state.  ``accept`` returns the packet if it carries a new sample, ``None`` for a duplicate of
+    the last accepted one, and raises :class:`PacketError` for anything to reject.
+
+    ``max_future_s``: a stamp more than this ahead of the receiver's mission time is rejected (clock
+    skew and delay allowance); stamps before ``t_min`` (mission start) are rejected too; ``gamma`` must
+    lie in ``[-gamma_margin, t_f + gamma_margin]`` and ``gamma_dot`` in ``[0, max_gamma_dot]``.
+    """
+
+    t_f: float
+    max_future_s: float = 0.5
+    t_min: float = -1.0
+    gamma_margin: float = 1.0
+    max_gamma_dot: float = 10.0
+    last: dict[int, Sample] = field(default_factory=dict)
+    counts: Counter = field(default_factory=Counter)
+
+    def accept(self, data: bytes, key_sender: int | None, now: float) -> Packet | None:
+        try:
+            p = decode(data)
+            s = p.sample
+            if key_sender is not None and s.sender != key_sender:
+                raise PacketError(
+                    "sender_mismatch", f"sender {s.sender} on the key of {key_sender}"
+                )
+            if p.t_send > now + self.max_future_s or s.t_k > now + self.max_future_s:
+                raise PacketError("future", f"stamp {p.t_send:.3f} ahead of now {now:.3f}")
+            if s.t_k < self.t_min:
+                raise PacketError("past", f"t_k {s.t_k:.3f} before the mission ({self.t_min})")
+            if not -self.gamma_margin <= s.gamma <= self.t_f + self.gamma_margin:
+                raise PacketError("range", f"gamma {s.gamma} outside [0, t_f={self.t_f}]")
+            if not 0.0 <= s.gamma_dot <= self.max_gamma_dot:
+                raise PacketError(
+                    "range", f"gamma_dot {s.gamma_dot} outside [0, {self.max_gamma_dot}]"
+                )
+            prev = self.last.get(s.sender)
+            if prev is not None:
+                if s == prev:
+                    self.counts["duplicate"] += 1
+                    return None
+                if s.seq <= prev.seq:
+                    raise PacketError("replay", f"seq {s.seq} after {prev.seq} from {s.sender}")
+                if s.t_k < prev.t_k:
+                    raise PacketError("out_of_order", f"t_k {s.t_k} before {prev.t_k}")
+        except PacketError as exc:
+            self.counts["rejected"] += 1
+            self.counts[f"rejected_{exc.reason}"] += 1
+            return None
+        self.last[s.sender] = s
+        self.counts["accepted"] += 1
+        return p
+
+    @property
+    def rejected(self) -> int:
+        return self.counts["rejected"]

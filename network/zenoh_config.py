@@ -1,0 +1,124 @@
+"""The one place where zenoh sessions are configured.
+
+Every zenoh session of etc-fleet (agents, gate, tools and tests) is opened through
+:func:`open_session` / :func:`build_config`, which
+
+* turns multicast scouting OFF (zenoh's default sends UDP multicast to 224.0.0.224 on every interface),
+  and gossip scouting too,
+* listens only on explicit endpoints (loopback by default; zenoh would otherwise listen on all
+  interfaces), and connects only to explicit endpoints.
+
+Endpoints on other hosts are allowed only when the caller passes them explicitly (multi-host runs in
+network namespaces).
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import json
+import socket
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+import zenoh
+
+Mode = Literal["router", "peer", "client"]
+LOOPBACK_HOST = "127.0.0.1"
+
+
+class EndpointError(ValueError):
+    """An endpoint string that etc-fleet refuses to use."""
+
+
+def parse_endpoint(endpoint: str, *, allow_non_loopback: bool = False) -> tuple[str, str, int]:
+    """Split ``tcp/127.0.0.1:7447`` into (proto, host, port); refuse wildcards and, unless
+    ``allow_non_loopback``, any host outside 127.0.0.0/8 and ::1."""
+    try:
+        proto, rest = endpoint.split("/", 1)
+        host, port_s = rest.rsplit(":", 1)
+        port = int(port_s)
+    except ValueError as exc:
+        raise EndpointError(
+            f"endpoint {endpoint!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447"
+        ) from exc
+    if proto not in ("tcp", "udp", "tls", "quic"):
+        raise EndpointError(
+            f"endpoint {endpoint!r}: protocol {proto!r} not one of tcp, udp, tls, quic"
+        )
+    if not 0 <= port <= 65535:
+        raise EndpointError(f"endpoint {endpoint!r}: port {port} outside 0..65535")
+    bare = host.strip("[]")
+    try:
+        addr = ipaddress.ip_address(bare)
+    except ValueError as exc:
+        raise EndpointError(
+            f"endpoint {endpoint!r}: host must be an IP address, got {host!r}"
+        ) from exc
+    if addr.is_unspecified:
+        raise EndpointError(
+            f"endpoint {endpoint!r}: wildcard address refused; name a loopback address"
+        )
+    if not allow_non_loopback and not addr.is_loopback:
+        raise EndpointError(
+            f"endpoint {endpoint!r}: {bare} is not a loopback address (127.0.0.0/8, ::1); "
+            "pass allow_non_loopback for a multi-host deployment"
+        )
+    return proto, bare, port
+
+
+def free_tcp_port(host: str = LOOPBACK_HOST) -> int:
+    """A TCP port the kernel says is free on ``host`` now (for allocating fleet endpoints)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass(frozen=True)
+class ZenohSettings:
+    """What a session needs: its mode and its explicit endpoints."""
+
+    mode: Mode = "client"
+    listen: Sequence[str] = field(default_factory=tuple)
+    connect: Sequence[str] = field(default_factory=tuple)
+    allow_non_loopback: bool = False
+    lease_ms: int = 3000
+
+    def validated(self) -> ZenohSettings:
+        if self.mode not in ("router", "peer", "client"):
+            raise EndpointError(f"zenoh mode {self.mode!r} not one of router, peer, client")
+        for ep in (*self.listen, *self.connect):
+            parse_endpoint(ep, allow_non_loopback=self.allow_non_loopback)
+        if self.mode == "client" and not self.connect:
+            raise EndpointError("a zenoh client needs at least one connect endpoint")
+        if self.mode != "client" and not self.listen and not self.connect:
+            raise EndpointError(f"a zenoh {self.mode} needs an explicit listen or connect endpoint")
+        return self
+
+
+def config_dict(settings: ZenohSettings) -> dict:
+    """The zenoh JSON5 configuration (as a dict) for ``settings``: scouting off, explicit endpoints."""
+    s = settings.validated()
+    conf: dict = {
+        "mode": s.mode,
+        "scouting": {
+            "multicast": {"enabled": False},
+            "gossip": {"enabled": False},
+        },
+        # An empty list means "listen nowhere" for clients; routers and peers listen only where told.
+        "listen": {"endpoints": list(s.listen)},
+        "connect": {"endpoints": list(s.connect)},
+        "transport": {"link": {"tx": {"lease": s.lease_ms}}},
+    }
+    return conf
+
+
+def build_config(settings: ZenohSettings) -> zenoh.Config:
+    """A ``zenoh.Config`` for ``settings`` (see :func:`config_dict`)."""
+    return zenoh.Config.from_json5(json.dumps(config_dict(settings)))
+
+
+def open_session(settings: ZenohSettings) -> zenoh.Session:
+    """Open a zenoh session for ``settings``.  Use it as a context manager or close it in ``finally``:
+    an unclosed session with a callback subscriber hangs the interpreter at exit."""
+    return zenoh.open(build_config(settings))
