@@ -98,23 +98,35 @@ def decode(data: bytes) -> Packet:
     if sender == 0 or seq == 0:
         raise PacketError("ids", f"sender {sender}, seq {seq} (both must be >= 1)")
     if not all(math.isfinite(v) for v in (t_k, gamma, gamma_dot, t_send)):
-        raise PacketError(
-            "non_finite", f"t_k={t_k} gamma={gamma} gamma_dot={gamma_dot} t_send={t_send}"
-        )
+        raise PacketError("non_finite", f"t_k={t_k} gamma={gamma} gamma_dot={gamma_dot} t_send={t_send}")
     if t_send < t_k:
         raise PacketError("stamp_order", f"t_send {t_send} before t_k {t_k}")
     return Packet(Sample(sender, seq, t_k, gamma, gamma_dot), t_send, dest, Kind(kind))
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What :meth:`SampleFilter.judge` says of a packet: ``outcome`` is ``"new"`` (a new sample),
+    ``"duplicate"`` (the sample last accepted from that sender, e.g. a resend) or ``"rejected"`` with the
+    counter key ``reason``; ``packet`` is the decoded packet when decoding succeeded."""
+
+    outcome: str
+    packet: Packet | None = None
+    reason: str = ""
 
 
 @dataclass
 class SampleFilter:
     """Receiver-side rules that need context: the key's sender id, the mission clock, and per-sender
     sequence state.  ``accept`` returns the packet if it carries a new sample, ``None`` for a duplicate of
-    the last accepted one, and raises :class:`PacketError` for anything to reject.
+    the last accepted one, and ``None`` (counted as ``rejected_<reason>``) for anything to reject.
 
     ``max_future_s``: a stamp more than this ahead of the receiver's mission time is rejected (clock
     skew and delay allowance); stamps before ``t_min`` (mission start) are rejected too; ``gamma`` must
     lie in ``[-gamma_margin, t_f + gamma_margin]`` and ``gamma_dot`` in ``[0, max_gamma_dot]``.
+    ``receiver``: when set (an agent's own id), a packet addressed to another receiver (``dest`` not 0
+    and not ``receiver``) is rejected as ``wrong_dest`` and one claiming to come from ``receiver`` itself
+    as ``own_sender``.
     """
 
     t_f: float
@@ -122,17 +134,23 @@ class SampleFilter:
     t_min: float = -1.0
     gamma_margin: float = 1.0
     max_gamma_dot: float = 10.0
+    receiver: int | None = None
     last: dict[int, Sample] = field(default_factory=dict)
     counts: Counter = field(default_factory=Counter)
 
-    def accept(self, data: bytes, key_sender: int | None, now: float) -> Packet | None:
+    def judge(self, data: bytes, key_sender: int | None, now: float) -> Verdict:
+        """Apply every rule without changing any state or counter."""
+        p: Packet | None = None
         try:
             p = decode(data)
             s = p.sample
             if key_sender is not None and s.sender != key_sender:
-                raise PacketError(
-                    "sender_mismatch", f"sender {s.sender} on the key of {key_sender}"
-                )
+                raise PacketError("sender_mismatch", f"sender {s.sender} on the key of {key_sender}")
+            if self.receiver is not None:
+                if p.dest not in (0, self.receiver):
+                    raise PacketError("wrong_dest", f"dest {p.dest} at receiver {self.receiver}")
+                if s.sender == self.receiver:
+                    raise PacketError("own_sender", f"sender {s.sender} is this receiver")
             if p.t_send > now + self.max_future_s or s.t_k > now + self.max_future_s:
                 raise PacketError("future", f"stamp {p.t_send:.3f} ahead of now {now:.3f}")
             if s.t_k < self.t_min:
@@ -140,25 +158,35 @@ class SampleFilter:
             if not -self.gamma_margin <= s.gamma <= self.t_f + self.gamma_margin:
                 raise PacketError("range", f"gamma {s.gamma} outside [0, t_f={self.t_f}]")
             if not 0.0 <= s.gamma_dot <= self.max_gamma_dot:
-                raise PacketError(
-                    "range", f"gamma_dot {s.gamma_dot} outside [0, {self.max_gamma_dot}]"
-                )
+                raise PacketError("range", f"gamma_dot {s.gamma_dot} outside [0, {self.max_gamma_dot}]")
             prev = self.last.get(s.sender)
             if prev is not None:
                 if s == prev:
-                    self.counts["duplicate"] += 1
-                    return None
+                    return Verdict("duplicate", p)
                 if s.seq <= prev.seq:
                     raise PacketError("replay", f"seq {s.seq} after {prev.seq} from {s.sender}")
                 if s.t_k < prev.t_k:
                     raise PacketError("out_of_order", f"t_k {s.t_k} before {prev.t_k}")
         except PacketError as exc:
+            return Verdict("rejected", p, exc.reason)
+        return Verdict("new", p)
+
+    def commit(self, v: Verdict) -> None:
+        """Record a verdict: count it, and remember a new sample as its sender's latest."""
+        if v.outcome == "rejected":
             self.counts["rejected"] += 1
-            self.counts[f"rejected_{exc.reason}"] += 1
-            return None
-        self.last[s.sender] = s
-        self.counts["accepted"] += 1
-        return p
+            self.counts[f"rejected_{v.reason}"] += 1
+        elif v.outcome == "duplicate":
+            self.counts["duplicate"] += 1
+        else:
+            assert v.packet is not None
+            self.last[v.packet.sample.sender] = v.packet.sample
+            self.counts["accepted"] += 1
+
+    def accept(self, data: bytes, key_sender: int | None, now: float) -> Packet | None:
+        v = self.judge(data, key_sender, now)
+        self.commit(v)
+        return v.packet if v.outcome == "new" else None
 
     @property
     def rejected(self) -> int:
