@@ -1,0 +1,135 @@
+"""Mission announcement and status report codecs (network.mission) and the key layout (network.keys)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from network.keys import FleetKeys, key_id
+from network.mission import (
+    AgentStatus,
+    MessageError,
+    MissionAnnouncement,
+    decode_mission,
+    decode_status,
+    encode_mission,
+    encode_status,
+)
+
+M = MissionAnnouncement("paper5", 1.7e9 + 0.25, 4.0, 21.1)
+
+
+def test_mission_round_trip_and_clock():
+    assert decode_mission(encode_mission(M), fleet="paper5") == M
+    abort = MissionAnnouncement("paper5", M.epoch, 4.0, 21.1, kind="abort", reason="agent 3 died")
+    assert decode_mission(encode_mission(abort)) == abort
+    assert M.clock().wall_of(4.0) == pytest.approx(M.epoch + 1.0)
+
+
+def test_status_round_trip():
+    s = AgentStatus("paper5", 3, "ready", (1.0, -2.5, 30.0), pid=4242, detail="at initial position")
+    assert decode_status(encode_status(s), fleet="paper5", key_id=3) == s
+    s0 = AgentStatus("paper5", 1, "starting")
+    assert decode_status(encode_status(s0)) == s0
+
+
+def mutate(doc: dict, **kw) -> bytes:
+    d = dict(doc)
+    for k, v in kw.items():
+        if v is KeyError:
+            del d[k]
+        else:
+            d[k] = v
+    return json.dumps(d).encode()
+
+
+BASE = json.loads(encode_mission(M))
+
+
+@pytest.mark.parametrize(
+    ("data", "reason"),
+    [
+        (b"\xff\xfe", "json"),
+        (b"[1, 2]", "json"),
+        (b"{" * 5000, "size"),
+        (mutate(BASE, v=2), "version"),
+        (mutate(BASE, type="status"), "type"),
+        (mutate(BASE, extra=1), "fields"),
+        (mutate(BASE, t_f=KeyError), "fields"),
+        (mutate(BASE, speedup=0), "range"),
+        (mutate(BASE, speedup=True), "range"),
+        (mutate(BASE, epoch="now"), "range"),
+        (mutate(BASE, epoch=12.0), "range"),
+        (mutate(BASE, kind="go"), "field"),
+        (mutate(BASE, fleet="other"), "fleet"),
+        (json.dumps(BASE).replace("21.1", "NaN").encode(), "json"),
+        (json.dumps(BASE).replace("21.1", "Infinity").encode(), "json"),
+    ],
+)
+def test_bad_mission_rejected_with_reason(data, reason):
+    with pytest.raises(MessageError) as exc:
+        decode_mission(data, fleet="paper5")
+    assert exc.value.reason == reason
+
+
+SBASE = json.loads(encode_status(AgentStatus("paper5", 2, "ready", (0.0, 0.0, 10.0), 99)))
+
+
+@pytest.mark.parametrize(
+    ("data", "key", "reason"),
+    [
+        (mutate(SBASE, id=0), 2, "range"),
+        (mutate(SBASE, id=2.0), 2, "range"),
+        (mutate(SBASE), 3, "sender_mismatch"),
+        (mutate(SBASE, state="flying"), 2, "field"),
+        (mutate(SBASE, position_enu=[1, 2]), 2, "range"),
+        (mutate(SBASE, position_enu=[1, 2, "x"]), 2, "range"),
+        (mutate(SBASE, pid=-1), 2, "range"),
+        (mutate(SBASE, detail="x" * 600), 2, "field"),
+        (encode_mission(M), 2, "type"),
+    ],
+)
+def test_bad_status_rejected_with_reason(data, key, reason):
+    with pytest.raises(MessageError) as exc:
+        decode_status(data, key_id=key)
+    assert exc.value.reason == reason
+
+
+def test_encoder_refuses_invalid_messages():
+    with pytest.raises(MessageError):
+        encode_mission(MissionAnnouncement("paper5", M.epoch, -1.0, 21.1))
+    with pytest.raises(MessageError):
+        encode_status(AgentStatus("paper5", 1, "bogus"))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=300))
+def test_random_bytes_raise_only_message_error(data):
+    for decode in (decode_mission, decode_status):
+        with pytest.raises(MessageError):
+            decode(data)
+
+
+def test_keys():
+    k = FleetKeys("f1")
+    assert (k.tx(3), k.rx(3), k.alive(3), k.ready(3), k.mission) == (
+        "etc/f1/tx/3",
+        "etc/f1/rx/3",
+        "etc/f1/alive/3",
+        "etc/f1/ready/3",
+        "etc/f1/mission",
+    )
+    assert key_id("etc/f1/tx/12", "etc/f1/tx") == 12
+    for bad in (
+        "etc/f1/tx/",
+        "etc/f1/tx/01",
+        "etc/f1/tx/x",
+        "etc/f1/tx/1/2",
+        "etc/f1/tx/99999",
+        "etc/f2/tx/1",
+    ):
+        assert key_id(bad, "etc/f1/tx") is None
+    assert key_id("etc/f1/tx/0", "etc/f1/tx") is None
