@@ -1,0 +1,340 @@
+"""Cascaded multicopter flight controller: position -> velocity -> thrust vector -> attitude -> rate -> mixer.
+
+One :meth:`FlightController.update` per physics step (deterministic, no I/O), on plain floats for speed.
+
+* Reference: the held setpoint is propagated kinematically from the moment it was set, as ArduCopter's
+  guided mode does with a position+velocity+acceleration target (``p_r = p + v s + a s^2 / 2``,
+  ``v_r = v + a s``, ``s`` = time since the setpoint), so a 50 Hz stream gives a smooth reference.
+* Position P:       ``v_c = v_r + Kp (p_r - p)``, horizontal speed and vertical up/down limits.
+* Velocity PI:      ``a_c = a_r + Kv (v_c - v) + I``,  ``I' = Ki (v_c - v)``; the integrator is clamped and
+  frozen while the output saturates (anti-windup); ``|a_c|`` limited horizontally and vertically.
+* Thrust vector:    ``f = m (a_c - g e_z)`` (NED), vertical component kept first: the horizontal part is
+  scaled down to the tilt limit.  Collective thrust = ``f`` projected on the current body ``-z`` axis.
+* Attitude:         desired body z = ``-f/|f|`` with the reference heading; PX4's reduced-attitude law
+  (tilt first, yaw error weighted by ``Kyaw / Krp``), ``w_c = Krp * 2 vec(q^-1 q_d)`` + yaw-rate
+  feed-forward, limited.
+* Body rate PID:    ``alpha = Kp e + I - Kd dw/dt`` (D on the measured rate, low-pass filtered),
+  torque ``= J alpha + w x J w``; integrator clamped and frozen while the mixer saturates.
+* Mixer (X quad):   per-motor thrusts from collective and torques; on saturation roll/pitch are kept first
+  (scaled only if they alone exceed the motor range), the collective is shifted to fit them, and the yaw
+  torque gets what room is left.  Thrusts become commands through the inverse thrust curve.
+* On the ground (``landed``) with no demand to climb, the motors idle and the integrators are reset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sitl_vehicle.airframe import Airframe
+from sitl_vehicle.physics import QuadPhysics
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Loop gains (SI units; accelerations per unit error)."""
+
+    pos_p_xy: float = 1.0  # 1/s, (m/s) per m
+    pos_p_z: float = 1.0  # 1/s
+    vel_p_xy: float = 2.5  # 1/s, (m/s^2) per (m/s)
+    vel_i_xy: float = 1.0  # 1/s^2
+    vel_p_z: float = 4.0  # 1/s
+    vel_i_z: float = 2.0  # 1/s^2
+    vel_i_limit: float = 3.0  # m/s^2, bound of each velocity integrator's output
+    att_p_rp: float = 8.0  # 1/s, (rad/s) per rad of tilt error
+    att_p_yaw: float = 3.0  # 1/s, (rad/s) per rad of heading error
+    rate_p_rp: float = 20.0  # 1/s, (rad/s^2) per (rad/s)
+    rate_i_rp: float = 10.0  # 1/s^2
+    rate_d_rp: float = 0.3  # 1, (rad/s^2) per (rad/s^2)
+    rate_p_yaw: float = 8.0  # 1/s
+    rate_i_yaw: float = 2.0  # 1/s^2
+    rate_i_limit: float = 10.0  # rad/s^2, bound of each rate integrator's output
+    rate_d_cutoff_hz: float = 30.0  # Hz, low-pass of the measured angular acceleration
+
+
+@dataclass(frozen=True)
+class ControllerLimits:
+    """Kinematic and attitude limits."""
+
+    max_speed_xy: float = 12.0  # m/s
+    max_speed_up: float = 5.0  # m/s (climb)
+    max_speed_down: float = 3.0  # m/s (descent)
+    max_accel_xy: float = 6.0  # m/s^2, commanded horizontal acceleration
+    max_accel_z: float = 5.0  # m/s^2, commanded vertical acceleration (either way)
+    max_tilt: float = math.radians(40.0)  # rad, from level
+    max_rate_rp: float = math.radians(220.0)  # rad/s, roll and pitch rate commands
+    max_rate_yaw: float = math.radians(90.0)  # rad/s
+    min_thrust_ratio: float = 0.1  # 1, collective floor as a fraction of the weight
+
+
+def _clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def wrap_pi(a: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class FlightController:
+    """The cascade, its integrators and the target it follows (see the module docstring)."""
+
+    def __init__(
+        self,
+        airframe: Airframe | None = None,
+        gains: ControllerGains | None = None,
+        limits: ControllerLimits | None = None,
+    ) -> None:
+        self.airframe = airframe or Airframe()
+        self.gains = gains or ControllerGains()
+        self.limits = limits or ControllerLimits()
+        af = self.airframe
+        self._t_idle = af.max_thrust_per_motor * af.thrust_fraction(af.spin_armed)  # N per motor
+        self.idle_command = af.spin_armed
+        self.saturated_xy = False  # tilt or acceleration limit active (diagnostic)
+        self.saturated_mixer = False
+        self.set_target(None, None, None, 0.0, None)
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the integrators and filters (on the ground, at arming)."""
+        self.vi_x = self.vi_y = self.vi_z = 0.0
+        self.ri_x = self.ri_y = self.ri_z = 0.0
+        self._w_prev: tuple[float, float, float] | None = None
+        self._dw = (0.0, 0.0, 0.0)
+
+    def set_target(
+        self,
+        pos: tuple[float, float, float] | None,
+        vel: tuple[float, float, float] | None,
+        acc: tuple[float, float, float] | None,
+        yaw: float,
+        yaw_rate: float | None,
+    ) -> None:
+        """Follow this target from now on (NED m, m/s, m/s^2, rad, rad/s); None = not controlled."""
+        self.has_pos = pos is not None
+        self.has_vel = vel is not None
+        self.t_pos = tuple(pos) if pos is not None else (0.0, 0.0, 0.0)
+        self.t_vel = tuple(vel) if vel is not None else (0.0, 0.0, 0.0)
+        self.t_acc = tuple(acc) if acc is not None else (0.0, 0.0, 0.0)
+        self.t_yaw = yaw
+        self.t_yaw_rate = yaw_rate or 0.0
+        self.age = 0.0
+
+    def update(self, b: QuadPhysics, dt: float) -> tuple[float, float, float, float]:
+        """Motor commands (0..1) for the body ``b`` now; advances the reference and integrators by ``dt``."""
+        g, lim, af = self.gains, self.limits, self.airframe
+        mass, grav = af.mass, af.gravity
+        s = self.age
+        self.age = s + dt
+        ax_r, ay_r, az_r = self.t_acc
+        vx_r = self.t_vel[0] + ax_r * s
+        vy_r = self.t_vel[1] + ay_r * s
+        vz_r = self.t_vel[2] + az_r * s
+        yaw_r = self.t_yaw + self.t_yaw_rate * s
+
+        # Position P -> velocity command, with speed limits.
+        if self.has_pos:
+            h = 0.5 * s * s
+            px0, py0, pz0 = self.t_pos
+            vx0, vy0, vz0 = self.t_vel
+            vcx = vx_r + g.pos_p_xy * (px0 + vx0 * s + ax_r * h - b.px)
+            vcy = vy_r + g.pos_p_xy * (py0 + vy0 * s + ay_r * h - b.py)
+            vcz = vz_r + g.pos_p_z * (pz0 + vz0 * s + az_r * h - b.pz)
+        else:
+            vcx, vcy, vcz = vx_r, vy_r, vz_r
+        sp = math.sqrt(vcx * vcx + vcy * vcy)
+        if sp > lim.max_speed_xy:
+            k = lim.max_speed_xy / sp
+            vcx *= k
+            vcy *= k
+        vcz = _clamp(vcz, -lim.max_speed_up, lim.max_speed_down)
+
+        # Velocity PI -> acceleration command, with limits.
+        ex, ey, ez = vcx - b.vx, vcy - b.vy, vcz - b.vz
+        acx = ax_r + g.vel_p_xy * ex + self.vi_x
+        acy = ay_r + g.vel_p_xy * ey + self.vi_y
+        acz = az_r + g.vel_p_z * ez + self.vi_z
+        sat_xy = False
+        a_h = math.sqrt(acx * acx + acy * acy)
+        if a_h > lim.max_accel_xy:
+            k = lim.max_accel_xy / a_h
+            acx *= k
+            acy *= k
+            sat_xy = True
+        sat_z = abs(acz) > lim.max_accel_z
+        acz = _clamp(acz, -lim.max_accel_z, lim.max_accel_z)
+
+        # Thrust vector (NED force the rotors must give), vertical first, tilt-limited.
+        fx, fy = mass * acx, mass * acy
+        fz = mass * (acz - grav)
+        fz_max = -lim.min_thrust_ratio * mass * grav
+        if fz > fz_max:
+            fz = fz_max
+            sat_z = True
+        f_h = math.sqrt(fx * fx + fy * fy)
+        f_h_max = -fz * math.tan(lim.max_tilt)
+        if f_h > f_h_max:
+            k = f_h_max / f_h
+            fx *= k
+            fy *= k
+            sat_xy = True
+        self.saturated_xy = sat_xy
+
+        # Velocity integrators: integrate unless the output is saturated (conditional anti-windup).
+        il = g.vel_i_limit
+        if not sat_xy:
+            self.vi_x = _clamp(self.vi_x + g.vel_i_xy * ex * dt, -il, il)
+            self.vi_y = _clamp(self.vi_y + g.vel_i_xy * ey * dt, -il, il)
+        if not sat_z:
+            self.vi_z = _clamp(self.vi_z + g.vel_i_z * ez * dt, -il, il)
+
+        qw, qx, qy, qz = b.qw, b.qx, b.qy, b.qz
+        # Current body z axis in NED (third column of R(q)).
+        zx = 2.0 * (qx * qz + qw * qy)
+        zy = 2.0 * (qy * qz - qw * qx)
+        zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+        collective = -(fx * zx + fy * zy + fz * zz)
+
+        if b.landed and -fz <= 1.02 * mass * grav:
+            self.reset()
+            c = self.idle_command
+            return c, c, c, c
+
+        # Desired attitude: body z along -f, heading yaw_r.
+        fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+        dzx, dzy, dzz = -fx / fn, -fy / fn, -fz / fn
+        cy, sy = math.cos(yaw_r), math.sin(yaw_r)
+        # y_d = z_d x (cos, sin, 0), normalised; x_d = y_d x z_d.
+        yx, yy, yz = -dzz * sy, dzz * cy, dzx * sy - dzy * cy
+        n = 1.0 / math.sqrt(yx * yx + yy * yy + yz * yz)
+        yx, yy, yz = yx * n, yy * n, yz * n
+        xx, xy, xz = yy * dzz - yz * dzy, yz * dzx - yx * dzz, yx * dzy - yy * dzx
+        dw, dx, dy, dz_ = _quat_from_columns(xx, xy, xz, yx, yy, yz, dzx, dzy, dzz)
+
+        # Reduced attitude: shortest rotation taking the current body z to the desired one (world frame).
+        cdot = zx * dzx + zy * dzy + zz * dzz
+        cx, cyy, cz = zy * dzz - zz * dzy, zz * dzx - zx * dzz, zx * dzy - zy * dzx
+        rw = math.sqrt(max(0.0, 0.5 * (1.0 + cdot)))
+        if rw > 1e-3:
+            k = 0.5 / rw
+            rx, ry, rz = cx * k, cyy * k, cz * k
+            # qd_red = q_red (x) q
+            tw = rw * qw - rx * qx - ry * qy - rz * qz
+            tx = rw * qx + rx * qw + ry * qz - rz * qy
+            ty = rw * qy - rx * qz + ry * qw + rz * qx
+            tz = rw * qz + rx * qy - ry * qx + rz * qw
+            # q_mix = qd_red^-1 (x) qd: a pure rotation about body z; weight its angle by Kyaw / Krp.
+            mw = tw * dw + tx * dx + ty * dy + tz * dz_
+            mz = tw * dz_ - tx * dy + ty * dx - tz * dw
+            if mw < 0.0:
+                mw, mz = -mw, -mz
+            ang = 2.0 * math.atan2(mz, mw) * min(1.0, g.att_p_yaw / g.att_p_rp)
+            ow, oz = math.cos(0.5 * ang), math.sin(0.5 * ang)
+            dw, dx, dy, dz_ = tw * ow - tz * oz, tx * ow + ty * oz, ty * ow - tx * oz, tz * ow + tw * oz
+        # q_e = q^-1 (x) q_d  ->  rate command 2 Krp vec(q_e) (canonical sign).
+        ew = qw * dw + qx * dx + qy * dy + qz * dz_
+        ex_ = qw * dx - qx * dw - qy * dz_ + qz * dy
+        ey_ = qw * dy + qx * dz_ - qy * dw - qz * dx
+        ez_ = qw * dz_ - qx * dy + qy * dx - qz * dw
+        k = 2.0 * g.att_p_rp if ew >= 0.0 else -2.0 * g.att_p_rp
+        # Yaw-rate feed-forward: the world z rate in the body frame, R^T (0, 0, r) = r * (third row of R).
+        yr = self.t_yaw_rate
+        wcx = _clamp(k * ex_ + yr * 2.0 * (qx * qz - qw * qy), -lim.max_rate_rp, lim.max_rate_rp)
+        wcy = _clamp(k * ey_ + yr * 2.0 * (qy * qz + qw * qx), -lim.max_rate_rp, lim.max_rate_rp)
+        wcz = _clamp(k * ez_ + yr * zz, -lim.max_rate_yaw, lim.max_rate_yaw)
+
+        # Body-rate PID.
+        p, q, r = b.p, b.q, b.r
+        if self._w_prev is None:
+            self._w_prev = (p, q, r)
+        a_lp = 1.0 - math.exp(-2.0 * math.pi * g.rate_d_cutoff_hz * dt)
+        wp = self._w_prev
+        d0, d1, d2 = self._dw
+        d0 += a_lp * ((p - wp[0]) / dt - d0)
+        d1 += a_lp * ((q - wp[1]) / dt - d1)
+        d2 += a_lp * ((r - wp[2]) / dt - d2)
+        self._dw = (d0, d1, d2)
+        self._w_prev = (p, q, r)
+        erp, erq, err = wcx - p, wcy - q, wcz - r
+        alx = g.rate_p_rp * erp + self.ri_x - g.rate_d_rp * d0
+        aly = g.rate_p_rp * erq + self.ri_y - g.rate_d_rp * d1
+        alz = g.rate_p_yaw * err + self.ri_z
+        ix, iy, iz = af.inertia
+        tau_x = ix * alx + (iz - iy) * q * r
+        tau_y = iy * aly + (ix - iz) * r * p
+        tau_z = iz * alz + (iy - ix) * p * q
+
+        c1, c2, c3, c4, sat = self._mix(max(collective, 0.0), tau_x, tau_y, tau_z)
+        self.saturated_mixer = sat
+        if not sat:
+            rl = g.rate_i_limit
+            self.ri_x = _clamp(self.ri_x + g.rate_i_rp * erp * dt, -rl, rl)
+            self.ri_y = _clamp(self.ri_y + g.rate_i_rp * erq * dt, -rl, rl)
+            self.ri_z = _clamp(self.ri_z + g.rate_i_yaw * err * dt, -rl, rl)
+        return c1, c2, c3, c4
+
+    def _mix(
+        self, collective: float, tau_x: float, tau_y: float, tau_z: float
+    ) -> tuple[float, float, float, float, bool]:
+        """X-quad mixer with roll/pitch priority; returns the four commands and whether it saturated."""
+        af = self.airframe
+        d4 = 4.0 * af.arm_offset
+        t_lo, t_hi = self._t_idle, af.max_thrust_per_motor
+        # Roll/pitch share of each motor (motor 2 = -motor 1, motor 4 = -motor 3, see airframe.py).
+        r1 = (tau_y - tau_x) / d4
+        r3 = (tau_x + tau_y) / d4
+        sat = False
+        rmax = max(abs(r1), abs(r3))
+        span = 0.5 * (t_hi - t_lo)
+        if rmax > span:
+            k = span / rmax
+            r1 *= k
+            r3 *= k
+            rmax = span
+            sat = True
+        base = 0.25 * collective
+        lo, hi = t_lo + rmax, t_hi - rmax
+        if base < lo:
+            base, sat = lo, True
+        elif base > hi:
+            base, sat = hi, True
+        # Yaw: motors 1, 2 get +y, motors 3, 4 get -y; take the largest fraction that fits.
+        y = tau_z / (4.0 * af.yaw_torque_coeff)
+        a1, a3 = abs(r1), abs(r3)
+        up, down = t_hi - base, base - t_lo  # room above and below the collective
+        room = min(up - a1, down - a3) if y > 0.0 else min(down - a1, up - a3)
+        if abs(y) > room:
+            y = math.copysign(max(0.0, room), y)
+            sat = True
+        tmax = af.max_thrust_per_motor
+        cmd = af.command_for_fraction
+        return (
+            cmd((base + r1 + y) / tmax),
+            cmd((base - r1 + y) / tmax),
+            cmd((base + r3 - y) / tmax),
+            cmd((base - r3 - y) / tmax),
+            sat,
+        )
+
+
+def _quat_from_columns(
+    xx: float, xy: float, xz: float, yx: float, yy: float, yz: float, zx: float, zy: float, zz: float
+) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of the rotation matrix with columns x, y, z (Shepperd's method)."""
+    # Matrix entries m_ij (row i, column j): column x = (m00, m10, m20), etc.
+    m00, m10, m20 = xx, xy, xz
+    m01, m11, m21 = yx, yy, yz
+    m02, m12, m22 = zx, zy, zz
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        return 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    if m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        return (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    if m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        return (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+    return (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
