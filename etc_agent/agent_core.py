@@ -1,0 +1,128 @@
+"""The agent's core: what one agent does each tick, with no I/O.
+
+The agent process (MAVLink + zenoh) and the in-process fleet both drive this same object:
+
+* :meth:`AgentCore.on_packet` takes the raw bytes that arrived on ``rx/<id>``, validates them
+  (``network.packet.SampleFilter`` plus "the sender is one of my in-neighbours in the schedule") and gives
+  the sample to the coordinator;
+* :meth:`AgentCore.step` advances the coordination to mission time ``now`` with the vehicle's measured
+  ENU state and returns the setpoint to fly and the encoded packets to publish.
+
+Setpoint along the desired trajectory at virtual time gamma (chain rule):
+``p = pd(gamma)``, ``v = pd'(gamma) gamma'``, ``a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''``;
+after arrival (gamma = t_f) it holds the final point.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from etc_agent.bezier import Bezier
+from etc_agent.coordinator import Coordinator, CoordinatorConfig, Measurement
+from etc_agent.estimator import EstimatorModel, Pace
+from etc_agent.law import Gains
+from etc_agent.trigger import Trigger, parse_comm
+from network.packet import Packet, Sample, SampleFilter, encode
+from network.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class SetpointENU:
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+
+
+@dataclass
+class TickOutput:
+    setpoint: SetpointENU
+    packets: list[bytes] = field(default_factory=list)
+    sent: list[Packet] = field(default_factory=list)
+    samples: list[Sample] = field(default_factory=list)
+
+
+def desired_path(scenario: Scenario, vid: int) -> Bezier:
+    """p_d,i over [0, t_f] from the scenario's control points."""
+    return Bezier(scenario.vehicle(vid).control_points, 0.0, scenario.t_f)
+
+
+def trigger_for(scenario: Scenario, comm: str) -> Trigger:
+    th = scenario.coordination.threshold
+    return parse_comm(comm, th.c1, th.c2, th.lambda_h)
+
+
+def coordinator_config(scenario: Scenario, vid: int, trigger: Trigger) -> CoordinatorConfig:
+    co = scenario.coordination
+    est = EstimatorModel(co.b, Pace.of(co.pace, co.gamma0), scenario.t_f, co.regulation_k)
+    return CoordinatorConfig(
+        vid, Gains(co.a, co.b, co.eta), est, trigger, gamma0=co.gamma0, gamma_dot0=co.gamma_dot0
+    )
+
+
+class AgentCore:
+    """Coordination, validation and setpoints of vehicle ``vid`` in ``scenario``."""
+
+    def __init__(self, scenario: Scenario, vid: int, comm: str = "etc", max_future_s: float = 0.5):
+        self.scenario = scenario
+        self.vid = vid
+        self.path = desired_path(scenario, vid)
+        self.vel_path = self.path.derivative(1)
+        self.acc_path = self.path.derivative(2)
+        self.coord = Coordinator(
+            coordinator_config(scenario, vid, trigger_for(scenario, comm)),
+            scenario.schedule,
+            self.path,
+            self.vel_path,
+            scenario.ids,
+        )
+        self.in_candidates = self._in_candidates()
+        self.filter = SampleFilter(t_f=scenario.t_f, max_future_s=max_future_s)
+        self.counters: Counter = Counter()
+
+    def _in_candidates(self) -> frozenset[int]:
+        sched = self.scenario.schedule
+        found: set[int] = set()
+        for k in range(sched.max_lookahead()):
+            found.update(sched.digraph_of(k).in_neighbours(self.vid))
+        return frozenset(found)
+
+    def on_packet(self, data: bytes, now: float) -> Sample | None:
+        """Validate a packet that arrived on rx/<vid>; a new sample of an in-neighbour is used."""
+        pkt = self.filter.accept(data, None, now)
+        if pkt is None:
+            return None
+        s = pkt.sample
+        if s.sender not in self.in_candidates:
+            self.filter.counts["rejected"] += 1
+            self.filter.counts["rejected_not_in_neighbour"] += 1
+            return None
+        if self.coord.receive(s):
+            self.counters["samples_used"] += 1
+        return s
+
+    def step(self, now: float, position: np.ndarray, velocity: np.ndarray) -> TickOutput:
+        """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at ``now``."""
+        res = self.coord.advance(now, Measurement(now, tuple(position), tuple(velocity)))
+        out = TickOutput(self.setpoint(), samples=res.samples)
+        for tx in res.transmissions:
+            p = Packet(tx.sample, tx.t_send, tx.dest, tx.kind)
+            out.sent.append(p)
+            out.packets.append(encode(p))
+        self.counters["samples"] += len(res.samples)
+        self.counters["transmissions"] += len(out.packets)
+        return out
+
+    def setpoint(self) -> SetpointENU:
+        c = self.coord
+        g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
+        if c.arrived:
+            return SetpointENU(self.path(self.scenario.t_f), np.zeros(3), np.zeros(3))
+        v = self.vel_path(g)
+        return SetpointENU(self.path(g), v * gd, self.acc_path(g) * gd * gd + v * gdd)
+
+    @property
+    def rejected(self) -> int:
+        return self.filter.rejected

@@ -1,0 +1,93 @@
+"""Figures of a run, computed the same way for the in-process and the multi-process fleet.
+
+Input: per-vehicle traces (time, gamma, gamma', ENU position, path-following error) and the sample
+instants, plus the gate's counters.  Output: the ``summary.json`` dictionary (README, "Run folder").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from etc_agent.arrival import plane_crossing_time
+
+
+@dataclass
+class Trace:
+    """What one agent logged, one row per tick."""
+
+    vid: int
+    t: list[float] = field(default_factory=list)
+    gamma: list[float] = field(default_factory=list)
+    gamma_dot: list[float] = field(default_factory=list)
+    position: list[tuple[float, float, float]] = field(default_factory=list)
+    e_pf: list[tuple[float, float, float]] = field(default_factory=list)
+    sample_times: list[float] = field(default_factory=list)
+    transmissions: int = 0
+    rejected: int = 0
+
+    def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf) -> None:
+        self.t.append(t)
+        self.gamma.append(gamma)
+        self.gamma_dot.append(gamma_dot)
+        self.position.append(tuple(float(x) for x in position))
+        self.e_pf.append(tuple(float(x) for x in e_pf))
+
+
+def _on_grid(traces: list[Trace], grid: np.ndarray, attr: str) -> np.ndarray:
+    return np.array([np.interp(grid, tr.t, getattr(tr, attr)) for tr in traces])
+
+
+def summarize(
+    traces: list[Trace],
+    t_f: float,
+    final_points: dict[int, np.ndarray],
+    final_normals: dict[int, np.ndarray],
+    gate_counts: dict,
+    gamma_dot_d: float = 1.0,
+) -> dict:
+    """The summary.json figures; ``gamma_dot_d`` is the desired pace used for the gamma' error."""
+    traces = sorted(traces, key=lambda tr: tr.vid)
+    arrivals = [
+        plane_crossing_time(tr.t, np.array(tr.position), final_points[tr.vid], final_normals[tr.vid])
+        for tr in traces
+    ]
+    t_end = min(tr.t[-1] for tr in traces)
+    grid = np.arange(0.0, t_end, 0.01)
+    gam = _on_grid(traces, grid, "gamma")
+    gdot = _on_grid(traces, grid, "gamma_dot")
+    spread = gam.max(axis=0) - gam.min(axis=0)
+    running = np.all(gam < t_f - 1e-9, axis=0)  # before anyone has arrived
+
+    def after(x: np.ndarray, t0: float, mask: np.ndarray | None = None) -> float | None:
+        sel = grid >= t0
+        if mask is not None:
+            sel &= mask
+        return float(np.max(x[..., sel])) if np.any(sel) else None
+
+    pos = np.array([[np.interp(grid, tr.t, np.array(tr.position)[:, k]) for k in range(3)] for tr in traces])
+    min_sep = np.inf
+    for a in range(len(traces)):
+        for b in range(a + 1, len(traces)):
+            min_sep = min(min_sep, float(np.min(np.linalg.norm(pos[a] - pos[b], axis=0))))
+    epf_grid = np.array([np.interp(grid, tr.t, np.linalg.norm(np.array(tr.e_pf), axis=1)) for tr in traces])
+    arrived = [a for a in arrivals if a is not None]
+    return {
+        "t_f": t_f,
+        "arrival_s": arrivals,
+        "arrival_spread_s": (max(arrived) - min(arrived)) if len(arrived) == len(arrivals) else None,
+        "mean_arrival_minus_tf_s": (float(np.mean(arrived)) - t_f) if arrived else None,
+        "events": [len(tr.sample_times) for tr in traces],
+        "transmissions": int(sum(tr.transmissions for tr in traces)),
+        "deliveries": int(gate_counts.get("delivered", 0)),
+        "max_gamma_spread_after_5s": after(spread, 5.0, running),
+        "max_gamma_spread_after_10s": after(spread, 10.0, running),
+        "max_gamma_dot_error_after_5s": after(np.abs(gdot - gamma_dot_d), 5.0, running),
+        "max_path_error_m_after_5s": after(epf_grid, 5.0),
+        "min_separation_m": min_sep,
+        "dropped_packets": int(
+            gate_counts.get("dropped_inactive_edge", 0) + gate_counts.get("dropped_loss", 0)
+        ),
+        "rejected_packets": int(gate_counts.get("rejected", 0) + sum(tr.rejected for tr in traces)),
+    }
