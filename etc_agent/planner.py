@@ -1,0 +1,608 @@
+"""Cooperative trajectory planning for N vehicles with a common arrival time, and its verification.
+
+Each vehicle ``i`` gets a Bezier curve ``p_i`` of degree ``m`` over ``[0, t_f]``.  The end conditions fix
+six control points (``P_0 = start``, ``P_1 = P_0 + v_0 t_f / m``, ``P_2 = 2 P_1 - P_0`` for zero
+acceleration, and the mirror images at the end), the others are optimised (SLSQP) to minimise the
+integrated squared acceleration
+
+    J = sum_i int_0^tf |p_i''(t)|^2 dt = sum_i trace(P_i^T H P_i),   H = t_f D2^T G D2,
+    G_kl = C(n, k) C(n, l) / (C(2n, k + l) (2n + 1)),  n = m - 2   (Gram matrix of the Bernstein basis),
+
+subject to
+
+- separation at sample times: ``|p_i(t_k) - p_j(t_k)| >= d_min + margin`` (sampled, refined below);
+- speed and acceleration on the hull: every control point of ``p_i'`` has norm ``<= v_max`` and every
+  control point of ``p_i''`` norm ``<= a_max`` (sufficient by the convex-hull property).
+
+The result is then VERIFIED with certified bounds (:mod:`etc_agent.bezier`): the branch-and-bound minimum
+distance of every pair, and the branch-and-bound maximum of ``|p'|`` and ``|p''|``.  When the separation
+check fails, the instants where it fails join the sample set and the margin grows; after a few such
+refinements the degree is elevated by two.
+
+For large fleets :func:`lattice_mission` builds separated trajectories without optimisation (exchanges in
+pairs on a lattice, see its docstring); they go through the same verification.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import tomli_w
+from scipy.optimize import minimize
+from scipy.special import comb
+
+from etc_agent.bezier import Bezier, Bound, certified_max_norm, certified_min_distance
+
+
+class PlanningError(RuntimeError):
+    """The planner could not produce trajectories that pass verification."""
+
+    def __init__(self, message: str, verification: Verification | None = None) -> None:
+        super().__init__(message)
+        self.verification = verification
+
+
+@dataclass(frozen=True)
+class PlanSpec:
+    """A cooperative planning problem.  Arrays are ``(N, 3)``, ENU metres and m/s."""
+
+    starts: np.ndarray
+    ends: np.ndarray
+    t_f: float
+    v_start: np.ndarray
+    v_end: np.ndarray
+    min_separation: float = 10.0
+    max_speed: float = 12.0
+    max_accel: float = 4.0
+    degree: int = 10
+    samples: int = 64
+    margin: float = 0.3
+    tol: float = 1e-3
+    max_refinements: int = 4
+    max_elevations: int = 2
+    decimals: int = 4
+
+    def __post_init__(self) -> None:
+        starts = np.asarray(self.starts, dtype=float)
+        n = starts.shape[0] if starts.ndim == 2 else 0
+        problems = []
+        for name in ("starts", "ends", "v_start", "v_end"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.shape != (n, 3) or n < 1:
+                problems.append(f"{name} must be an (N, 3) array with N >= 1, got shape {a.shape}")
+            elif not np.all(np.isfinite(a)):
+                problems.append(f"{name} must be finite")
+            object.__setattr__(self, name, a)
+        for name in ("t_f", "min_separation", "max_speed", "max_accel", "tol"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                problems.append(f"{name} must be finite and > 0, got {v}")
+        if self.degree < 6:
+            problems.append(f"degree must be >= 6 (six control points are fixed), got {self.degree}")
+        if self.samples < 2:
+            problems.append(f"samples must be >= 2, got {self.samples}")
+        if problems:
+            raise ValueError("; ".join(problems))
+
+    @property
+    def n(self) -> int:
+        return self.starts.shape[0]
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Certified figures of a set of trajectories (``Bound`` = lower <= true value <= upper)."""
+
+    min_separation: Bound  # over all pairs
+    closest_pair: tuple[int, int]  # vehicle ids (1-based)
+    max_speed: Bound  # over all vehicles
+    max_accel: Bound
+    limits: tuple[float, float, float]  # (min_separation, max_speed, max_accel) required
+    failures: tuple[str, ...]
+    failing_times: tuple[float, ...] = field(default=(), repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures
+
+    def summary(self) -> str:
+        d, v, a = self.limits
+        i, j = self.closest_pair
+        lines = [
+            f"min separation  in [{self.min_separation.lower:.4f}, {self.min_separation.upper:.4f}] m "
+            f"(pair {i}-{j} at t = {self.min_separation.t_at:.3f} s; required >= {d})",
+            f"max speed       in [{self.max_speed.lower:.4f}, {self.max_speed.upper:.4f}] m/s (limit {v})",
+            f"max accel       in [{self.max_accel.lower:.4f}, {self.max_accel.upper:.4f}] m/s^2 (limit {a})",
+            "verified: " + ("yes" if self.ok else "NO: " + "; ".join(self.failures)),
+        ]
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class Plan:
+    curves: tuple[Bezier, ...]
+    verification: Verification
+    solve_time_s: float
+    rounds: int  # optimisation rounds (solve + verify)
+    method: str
+
+    @property
+    def control_points(self) -> list[np.ndarray]:
+        return [c.control_points for c in self.curves]
+
+
+# -- verification --------------------------------------------------------------------------------------
+def verify(
+    curves: Sequence[Bezier],
+    min_separation: float,
+    max_speed: float,
+    max_accel: float,
+    tol: float = 1e-3,
+) -> Verification:
+    """Certified separation of every pair and certified maxima of speed and acceleration."""
+    failures: list[str] = []
+    failing: list[float] = []
+    best = Bound(math.inf, math.inf, 0.0)
+    pair = (0, 0)
+    for (i, a), (j, b) in itertools.combinations(enumerate(curves, start=1), 2):
+        d = certified_min_distance(a, b, tol)
+        if d.lower < min_separation:
+            failures.append(f"vehicles {i}-{j} may come within {d.lower:.4f} m (t = {d.t_at:.3f} s)")
+            failing.append(d.t_at)
+        if d.lower < best.lower:
+            best, pair = d, (i, j)
+    speed = _worst_max([c.derivative(1) for c in curves], tol)
+    accel = _worst_max([c.derivative(2) for c in curves], tol)
+    if speed.upper > max_speed:
+        failures.append(f"speed may reach {speed.upper:.4f} m/s > {max_speed}")
+    if accel.upper > max_accel:
+        failures.append(f"acceleration may reach {accel.upper:.4f} m/s^2 > {max_accel}")
+    if len(curves) < 2:
+        best = Bound(math.inf, math.inf, 0.0)
+    return Verification(
+        best, pair, speed, accel, (min_separation, max_speed, max_accel), tuple(failures), tuple(failing)
+    )
+
+
+def _worst_max(curves: Sequence[Bezier], tol: float) -> Bound:
+    """The largest certified max norm over ``curves``; curves whose hull bound is below the best lower
+    bound found so far cannot hold the maximum and are skipped."""
+    order = sorted(curves, key=lambda c: -c.norm_bound())
+    best: Bound | None = None
+    for c in order:
+        if best is not None and c.norm_bound() <= best.lower:
+            break
+        b = certified_max_norm(c, tol)
+        if best is None or b.upper > best.upper:
+            best = Bound(max(b.lower, best.lower if best else -math.inf), b.upper, b.t_at)
+        elif b.lower > best.lower:
+            best = Bound(b.lower, best.upper, b.t_at)
+    assert best is not None
+    return best
+
+
+# -- the quadratic cost and the linear structure of the control points ----------------------------------
+def _diff_matrix(m: int, k: int, t_f: float) -> np.ndarray:
+    """``D`` with ``D @ P`` = control points of the ``k``-th derivative of a degree-``m`` curve, [0, t_f]."""
+    d = np.eye(m + 1)
+    for r in range(k):
+        size = m + 1 - r
+        step = np.zeros((size - 1, size))
+        idx = np.arange(size - 1)
+        step[idx, idx] = -1.0
+        step[idx, idx + 1] = 1.0
+        d = (size - 1) / t_f * step @ d
+    return d
+
+
+def accel_cost_matrix(m: int, t_f: float) -> np.ndarray:
+    """``H`` such that ``int_0^tf |p''|^2 dt = trace(P^T H P)`` for a degree-``m`` curve on [0, t_f]."""
+    n = m - 2
+    k = np.arange(n + 1)
+    g = comb(n, k)[:, None] * comb(n, k)[None, :] / (comb(2 * n, k[:, None] + k[None, :]) * (2 * n + 1))
+    d2 = _diff_matrix(m, 2, t_f)
+    return t_f * d2.T @ g @ d2
+
+
+def boundary_points(start, end, v0, v1, m: int, t_f: float) -> dict[int, np.ndarray]:
+    """The six fixed control points: position, velocity and zero acceleration at both ends."""
+    h = t_f / m
+    p1 = start + v0 * h
+    q1 = end - v1 * h
+    return {0: start, 1: p1, 2: 2 * p1 - start, m: end, m - 1: q1, m - 2: 2 * q1 - end}
+
+
+def min_accel_curve(start, end, v0, v1, t_f: float, m: int) -> Bezier:
+    """The unconstrained minimum of ``int |p''|^2`` with the boundary conditions (a linear solve)."""
+    fixed = boundary_points(np.asarray(start, float), np.asarray(end, float), v0, v1, m, t_f)
+    free = [k for k in range(m + 1) if k not in fixed]
+    h = accel_cost_matrix(m, t_f)
+    p = np.zeros((m + 1, np.size(start)))
+    for k, v in fixed.items():
+        p[k] = v
+    fx = sorted(fixed)
+    p[free] = np.linalg.solve(h[np.ix_(free, free)], -h[np.ix_(free, fx)] @ p[fx])
+    return Bezier(p, 0.0, t_f)
+
+
+class _Problem:
+    """The SLSQP formulation for one degree and one sample set (see the module docstring)."""
+
+    def __init__(self, spec: PlanSpec, m: int, times: np.ndarray, margin: float) -> None:
+        self.spec, self.m = spec, m
+        n = spec.n
+        self.fixed = [
+            boundary_points(spec.starts[i], spec.ends[i], spec.v_start[i], spec.v_end[i], m, spec.t_f)
+            for i in range(n)
+        ]
+        self.free = [k for k in range(m + 1) if k not in self.fixed[0]]
+        f = len(self.free)
+        self.f = f
+        self.base = np.zeros((n, m + 1, 3))
+        for i in range(n):
+            for k, v in self.fixed[i].items():
+                self.base[i, k] = v
+        e = np.zeros((m + 1, f))
+        e[self.free, np.arange(f)] = 1.0
+        self.h = accel_cost_matrix(m, spec.t_f)
+        self.hf = self.h[self.free]  # rows of H at the free points
+        self.b = Bezier(np.zeros((m + 1, 1)), 0.0, spec.t_f).basis(times)
+        self.be = self.b @ e
+        d1, d2 = _diff_matrix(m, 1, spec.t_f), _diff_matrix(m, 2, spec.t_f)
+        # only derivative control points that depend on a free point are constraints
+        self.d1 = d1[np.abs(d1 @ e).sum(axis=1) > 0]
+        self.d2 = d2[np.abs(d2 @ e).sum(axis=1) > 0]
+        self.d1e, self.d2e = self.d1 @ e, self.d2 @ e
+        self.pairs = list(itertools.combinations(range(n), 2))
+        self.sep2 = (spec.min_separation + margin) ** 2
+        self.v2 = (spec.max_speed * (1 - 1e-3)) ** 2
+        self.a2 = (spec.max_accel * (1 - 1e-3)) ** 2
+        self.scale = 1.0
+
+    def set_scale(self, x: np.ndarray) -> None:
+        """Normalise the cost to about 1 at ``x`` (SLSQP is sensitive to scaling)."""
+        self.scale = 1.0 / max(self.cost(x), 1e-9)
+
+    def points(self, x: np.ndarray) -> np.ndarray:
+        p = self.base.copy()
+        p[:, self.free] = x.reshape(self.spec.n, self.f, 3)
+        return p
+
+    def x_of(self, p: np.ndarray) -> np.ndarray:
+        return p[:, self.free].ravel()
+
+    def cost(self, x: np.ndarray) -> float:
+        p = self.points(x)
+        return float(np.einsum("ikc,kl,ilc->", p, self.h, p))
+
+    def cost_grad(self, x: np.ndarray) -> np.ndarray:
+        p = self.points(x)
+        return 2.0 * np.einsum("kl,ilc->ikc", self.hf, p).ravel()
+
+    def fun(self, x):
+        return self.cost(x) * self.scale
+
+    def jac(self, x):
+        return self.cost_grad(x) * self.scale
+
+    def cons(self, x: np.ndarray) -> np.ndarray:
+        p = self.points(x)
+        out = []
+        pos = np.einsum("kl,ilc->ikc", self.b, p)
+        for i, j in self.pairs:
+            dlt = pos[i] - pos[j]
+            out.append(((dlt**2).sum(axis=1) - self.sep2) / self.sep2)
+        for i in range(self.spec.n):
+            v = self.d1 @ p[i]
+            a = self.d2 @ p[i]
+            out.append((self.v2 - (v**2).sum(axis=1)) / self.v2)
+            out.append((self.a2 - (a**2).sum(axis=1)) / self.a2)
+        return np.concatenate(out)
+
+    def cons_jac(self, x: np.ndarray) -> np.ndarray:
+        n, f = self.spec.n, self.f
+        p = self.points(x)
+        pos = np.einsum("kl,ilc->ikc", self.b, p)
+        rows = []
+        k = self.b.shape[0]
+        for i, j in self.pairs:
+            dlt = pos[i] - pos[j]
+            g = 2.0 * self.be[:, :, None] * dlt[:, None, :] / self.sep2  # (K, f, 3)
+            r = np.zeros((k, n, f, 3))
+            r[:, i] = g
+            r[:, j] = -g
+            rows.append(r.reshape(k, -1))
+        for i in range(n):
+            for dm, dme, lim in ((self.d1, self.d1e, self.v2), (self.d2, self.d2e, self.a2)):
+                y = dm @ p[i]
+                r = np.zeros((dm.shape[0], n, f, 3))
+                r[:, i] = -2.0 * dme[:, :, None] * y[:, None, :] / lim
+                rows.append(r.reshape(dm.shape[0], -1))
+        return np.vstack(rows)
+
+
+def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verified: bool = True) -> Plan:
+    """Optimise and verify (see the module docstring).  ``initial`` curves (any degree <= spec.degree)
+    seed the first solve; by default each vehicle starts from its unconstrained minimum-acceleration curve.
+    Raises :class:`PlanningError` if no verified plan was found and ``require_verified``."""
+    t_start = time.perf_counter()
+    m = spec.degree
+    times = np.linspace(0.0, spec.t_f, spec.samples)
+    margin = spec.margin
+    if initial is None:
+        curves = [
+            min_accel_curve(spec.starts[i], spec.ends[i], spec.v_start[i], spec.v_end[i], spec.t_f, m)
+            for i in range(spec.n)
+        ]
+    else:
+        if len(initial) != spec.n:
+            raise ValueError(f"{len(initial)} initial curves for {spec.n} vehicles")
+        curves = [c.elevate_to(m) for c in initial]
+    p0 = np.stack([c.control_points for c in curves])
+    rounds = 0
+    verification = None
+    for _elevation in range(spec.max_elevations + 1):
+        for _refinement in range(spec.max_refinements + 1):
+            rounds += 1
+            prob = _Problem(spec, m, times, margin)
+            x0 = prob.x_of(p0)
+            prob.set_scale(x0)
+            res = minimize(
+                prob.fun,
+                x0,
+                jac=prob.jac,
+                method="SLSQP",
+                constraints=[{"type": "ineq", "fun": prob.cons, "jac": prob.cons_jac}],
+                options={"maxiter": 300, "ftol": 1e-9},
+            )
+            p0 = np.round(prob.points(res.x), spec.decimals)
+            curves = [Bezier(p, 0.0, spec.t_f) for p in p0]
+            verification = verify(curves, spec.min_separation, spec.max_speed, spec.max_accel, spec.tol)
+            if verification.ok:
+                return Plan(tuple(curves), verification, time.perf_counter() - t_start, rounds, "slsqp")
+            extra = [t for t in verification.failing_times]
+            extra += [min(max(t + dt, 0.0), spec.t_f) for t in extra for dt in (-0.2, 0.2)]
+            times = np.unique(np.concatenate([times, extra]))
+            margin *= 1.5
+        p0 = np.stack([Bezier(p, 0.0, spec.t_f).elevate(2).control_points for p in p0])
+        m += 2
+    assert verification is not None
+    if require_verified:
+        raise PlanningError("no verified plan:\n" + verification.summary(), verification)
+    return Plan(tuple(curves), verification, time.perf_counter() - t_start, rounds, "slsqp")
+
+
+# -- missions ------------------------------------------------------------------------------------------
+def pentagon(center_xz: tuple[float, float], radius: float) -> np.ndarray:
+    """Five (x, z) points on a regular pentagon standing in the x-z plane, vertex 1 on top, clockwise."""
+    ang = np.pi / 2 - 2 * np.pi * np.arange(5) / 5
+    return np.stack([center_xz[0] + radius * np.cos(ang), center_xz[1] + radius * np.sin(ang)], axis=1)
+
+
+@dataclass(frozen=True)
+class PaperMission:
+    """The paper's Section V geometry (see :func:`paper_spec`)."""
+
+    spec: PlanSpec
+    initial_offsets: np.ndarray  # (5, 3) ENU metres
+    start_velocity: str
+
+
+PAPER_T_F = 21.10
+PAPER_LENGTH = 150.0
+PAPER_OFFSETS = np.array([[0, 0, 0], [0, 0, 0], [0, 3.0, 0], [0, -4.0, 0], [0, 5.0, 0]])
+
+
+def paper_spec(start_velocity: str = "rest", **overrides) -> PaperMission:
+    """Five quadrotors from y = 0 to y = 150 m in t_f = 21.10 s, exchanging their (x, z) coordinates.
+
+    Start (x, z) points are the vertices of a pentagon (radius 15 m, centre x = 0, z = 30 m, sides
+    17.6 m); vehicle k arrives at vertex k + 2 (mod 5), so the paths form a pentagram in x-z and all cross
+    the middle.  The vehicles leave from rest (``start_velocity="rest"``) or at the cruise speed
+    150/21.1 m/s along +y (``"cruise"``) and arrive at the cruise speed along +y, with zero acceleration
+    at both ends.  Initial offsets: vehicles 3 and 5 ahead of y = 0 (+3 m, +5 m), 4 behind (-4 m).
+    """
+    if start_velocity not in ("rest", "cruise"):
+        raise ValueError(f"start_velocity must be 'rest' or 'cruise', got {start_velocity!r}")
+    xz = pentagon((0.0, 30.0), 15.0)
+    starts = np.stack([xz[:, 0], np.zeros(5), xz[:, 1]], axis=1)
+    perm = (np.arange(5) + 2) % 5
+    ends = np.stack([xz[perm, 0], np.full(5, PAPER_LENGTH), xz[perm, 1]], axis=1)
+    cruise = np.tile([0.0, PAPER_LENGTH / PAPER_T_F, 0.0], (5, 1))
+    v0 = np.zeros((5, 3)) if start_velocity == "rest" else cruise
+    spec = PlanSpec(starts, ends, PAPER_T_F, v0, cruise, **overrides)
+    return PaperMission(spec, PAPER_OFFSETS.astype(float), start_velocity)
+
+
+def serpentine(n: int, spacing: float, base_z: float) -> np.ndarray:
+    """``n`` (x, z) lattice points, ``ceil(sqrt n)`` columns, row by row in alternating directions (so
+    consecutive points are lattice neighbours), centred on x = 0, lowest row at ``base_z``."""
+    cols = max(1, math.ceil(math.sqrt(n)))
+    pts = []
+    for k in range(n):
+        r, c = divmod(k, cols)
+        if r % 2 == 1:
+            c = cols - 1 - c
+        pts.append(((c - (cols - 1) / 2) * spacing, base_z + r * spacing))
+    return np.array(pts, dtype=float).reshape(n, 2)
+
+
+def exchange_groups(n: int) -> list[tuple[int, ...]]:
+    """Consecutive serpentine indices grouped for exchange: a 3-cycle first when ``n`` is odd (``n >= 3``),
+    then pairs.  Each group's members take each other's places (a cyclic shift inside the group)."""
+    if n < 2:
+        return [tuple(range(n))]
+    groups: list[tuple[int, ...]] = []
+    k = 0
+    if n % 2 == 1:
+        groups.append((0, 1, 2))
+        k = 3
+    groups += [(i, i + 1) for i in range(k, n, 2)]
+    return groups
+
+
+_SIGMA = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1], dtype=float)  # exchange progress (degree 11)
+_BETA = np.array([0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0], dtype=float)  # y-detour profile (degree 11)
+
+
+def lattice_mission(
+    n: int,
+    t_f: float = PAPER_T_F,
+    length: float = PAPER_LENGTH,
+    spacing: float = 15.0,
+    detour: float = 7.5,
+    base_z: float = 20.0,
+    start_velocity: str = "rest",
+) -> tuple[list[Bezier], np.ndarray, np.ndarray]:
+    """N separated trajectories without optimisation, for scaling studies.  Returns (curves, starts, ends).
+
+    Start (x, z) points on a serpentine lattice (:func:`serpentine`), y = 0; end points at y = ``length``
+    with the (x, z) of the groups of :func:`exchange_groups` shifted cyclically.  All vehicles share the
+    along-track profile ``y_0(t)`` (minimum acceleration from rest or cruise to cruise); inside a group the
+    members move from their (x, z) to the next member's with the smooth progress ``sigma(t)`` while taking
+    a y-detour ``+-detour * beta(t)`` (the last member ahead, the others behind) that holds them apart while
+    they cross.  Groups are at least ``spacing`` apart in x-z.  Nothing here is trusted: verify the curves.
+    """
+    if n < 1:
+        raise ValueError(f"need n >= 1 vehicles, got {n}")
+    if start_velocity not in ("rest", "cruise"):
+        raise ValueError(f"start_velocity must be 'rest' or 'cruise', got {start_velocity!r}")
+    m = len(_SIGMA) - 1
+    cruise = length / t_f
+    v0 = 0.0 if start_velocity == "rest" else cruise
+    y0 = min_accel_curve(np.array([0.0]), np.array([length]), np.array([v0]), np.array([cruise]), t_f, m)
+    y = y0.control_points[:, 0]
+    xz = serpentine(n, spacing, base_z)
+    target = np.arange(n)
+    sign = np.zeros(n)
+    for g in exchange_groups(n):
+        if len(g) > 1:
+            for a, b in zip(g, g[1:] + g[:1], strict=True):
+                target[a] = b
+            sign[list(g)] = -1.0
+            sign[g[-1]] = 1.0  # the member that travels back across the others
+    curves = []
+    for i in range(n):
+        a, b = xz[i], xz[target[i]]
+        x = a[0] + _SIGMA * (b[0] - a[0])
+        z = a[1] + _SIGMA * (b[1] - a[1])
+        curves.append(Bezier(np.stack([x, y + sign[i] * detour * _BETA, z], axis=1), 0.0, t_f))
+    starts = np.array([c.control_points[0] for c in curves])
+    ends = np.array([c.control_points[-1] for c in curves])
+    return curves, starts, ends
+
+
+def generate(
+    n: int,
+    min_separation: float = 10.0,
+    max_speed: float = 12.0,
+    max_accel: float = 4.0,
+    optimise: bool = False,
+    tol: float = 1e-3,
+    **lattice_kw,
+) -> Plan:
+    """A verified N-vehicle mission: :func:`lattice_mission`, optionally polished by :func:`plan`."""
+    t0 = time.perf_counter()
+    curves, starts, ends = lattice_mission(n, **lattice_kw)
+    if optimise:
+        v0 = np.array([c.derivative(1)(0.0) for c in curves])
+        v1 = np.array([c.derivative(1)(c.t1) for c in curves])
+        spec = PlanSpec(
+            starts, ends, curves[0].t1, v0, v1, min_separation, max_speed, max_accel, degree=12, tol=tol
+        )
+        return plan(spec, initial=curves)
+    v = verify(curves, min_separation, max_speed, max_accel, tol)
+    if not v.ok:
+        raise PlanningError(f"lattice mission for n = {n} failed verification:\n" + v.summary(), v)
+    return Plan(tuple(curves), v, time.perf_counter() - t0, 0, "lattice")
+
+
+# -- scenario documents ----------------------------------------------------------------------------------
+PAPER_DIGRAPHS = [[[2, 1], [4, 3]], [[3, 2], [5, 4]], [[1, 5], [4, 2]]]
+ORIGIN = [47.397742, 8.545594, 488.0]
+
+
+def paper_document(t_f: float = PAPER_T_F) -> dict:
+    """Every section of the paper's scenario except the vehicles (Section V of the paper)."""
+    return {
+        "format": 1,
+        "mission": {"name": "paper_5uav", "fleet": "paper5", "t_f": t_f, "origin": list(ORIGIN)},
+        "coordination": {
+            "a": 3.75,
+            "b": 4.82,
+            "eta": 12.0,
+            "gamma0": 0.0,
+            "gamma_dot0": 1.0,
+            "pace": [[0.0, 1.0]],
+            "regulation_k": 0.0,
+            "threshold": {"c1": 0.03, "c2": 0.0, "lambda_h": 0.0},
+        },
+        "topology": {"kind": "periodic", "slot_s": 0.03, "digraphs": PAPER_DIGRAPHS},
+    }
+
+
+def ring_digraphs(n: int, slots: int = 3) -> list[list[list[int]]]:
+    """The directed ring ``k -> k + 1`` (edge ``[k + 1, k]``) dealt round-robin into ``slots`` digraphs:
+    none is connected alone for ``n >= 3``, their union is strongly connected."""
+    edges = [[k % n + 1, k] for k in range(1, n + 1)] if n >= 2 else []
+    if not edges:
+        return [[]]
+    k = min(slots, len(edges))
+    return [edges[s::k] for s in range(k)]
+
+
+def generated_document(n: int, t_f: float, name: str | None = None) -> dict:
+    """A scenario skeleton for ``n`` vehicles: the paper's gains, a ring topology in 0.03 s slots."""
+    doc = paper_document(t_f)
+    name = name or f"gen_{n}uav"
+    doc["mission"].update(name=name, fleet=name.replace("_", "-"))
+    doc["topology"]["digraphs"] = ring_digraphs(n)
+    return doc
+
+
+def with_trajectories(doc: dict, curves: Sequence[Bezier], offsets: np.ndarray | None = None) -> dict:
+    """A copy of ``doc`` whose vehicles 1..N carry ``curves`` (and ``offsets`` if given); other fields of
+    existing vehicle tables (``mavlink``, an existing ``initial_offset``) and other sections are kept."""
+    out = {k: v for k, v in doc.items() if k != "vehicles"}
+    out["mission"] = dict(doc.get("mission", {}), t_f=float(curves[0].t1))
+    old = {v.get("id"): v for v in doc.get("vehicles", []) if isinstance(v, dict)}
+    vehicles = []
+    for i, c in enumerate(curves, start=1):
+        v = dict(old.get(i, {}), id=i)
+        if offsets is not None:
+            v["initial_offset"] = [float(x) + 0.0 for x in offsets[i - 1]]
+        v.setdefault("initial_offset", [0.0, 0.0, 0.0])
+        v["control_points"] = [[float(x) + 0.0 for x in p] for p in c.control_points]
+        vehicles.append(v)
+    out["vehicles"] = vehicles
+    return out
+
+
+def _inline(value) -> str:
+    """A TOML inline value for numbers and (nested) lists of numbers, else tomli_w's rendering."""
+    if isinstance(value, bool) or not isinstance(value, int | float | list):
+        return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+    if isinstance(value, list):
+        return "[" + ", ".join(_inline(x) for x in value) + "]"
+    return repr(value)
+
+
+def dump_scenario(doc: dict, header: str = "") -> str:
+    """TOML text of a scenario document: ``header`` as comment lines, sections by tomli_w, then one
+    compact ``[[vehicles]]`` table per vehicle with a control point per line."""
+    lines = [f"# {h}".rstrip() for h in header.splitlines()]
+    text = "\n".join(lines) + ("\n\n" if lines else "")
+    text += tomli_w.dumps({k: v for k, v in doc.items() if k != "vehicles"})
+    for v in doc.get("vehicles", []):
+        text += "\n[[vehicles]]\n"
+        for k, val in v.items():
+            if k == "control_points":
+                text += "control_points = [\n" + "".join(f"    {_inline(p)},\n" for p in val) + "]\n"
+            else:
+                text += f"{k} = {_inline(val)}\n"
+    return text
