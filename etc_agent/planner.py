@@ -560,7 +560,7 @@ def generated_document(n: int, t_f: float, name: str | None = None) -> dict:
     """A scenario skeleton for ``n`` vehicles: the paper's gains, a ring topology in 0.03 s slots."""
     doc = paper_document(t_f)
     name = name or f"gen_{n}uav"
-    doc["mission"].update(name=name, fleet=name.replace("_", "-"))
+    doc["mission"].update(name=name, fleet=f"gen{n}")
     doc["topology"]["digraphs"] = ring_digraphs(n)
     return doc
 
@@ -584,25 +584,47 @@ def with_trajectories(doc: dict, curves: Sequence[Bezier], offsets: np.ndarray |
 
 
 def _inline(value) -> str:
-    """A TOML inline value for numbers and (nested) lists of numbers, else tomli_w's rendering."""
-    if isinstance(value, bool) or not isinstance(value, int | float | list):
-        return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+    """A TOML inline value: numbers and lists by ``repr``, strings and the rest by tomli_w."""
     if isinstance(value, list):
         return "[" + ", ".join(_inline(x) for x in value) + "]"
-    return repr(value)
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return repr(value)
+    return tomli_w.dumps({"v": value}).split("=", 1)[1].strip()
+
+
+def _value(value) -> str:
+    """Inline, except that a list of two or more lists gets one element per line."""
+    if isinstance(value, list) and len(value) > 1 and all(isinstance(x, list) for x in value):
+        return "[\n" + "".join(f"    {_inline(x)},\n" for x in value) + "]"
+    return _inline(value)
+
+
+def _table(name: str, tbl: dict, array: bool = False) -> str:
+    head = f"[[{name}]]" if array else f"[{name}]"
+    plain = {k: v for k, v in tbl.items() if not _is_table(v) and not _is_table_array(v)}
+    text = "".join(f"{k} = {_value(v)}\n" for k, v in plain.items())
+    if name:
+        text = f"\n{head}\n" + text
+    for k, v in tbl.items():
+        key = f"{name}.{k}" if name else k
+        if _is_table(v):
+            text += _table(key, v)
+        elif _is_table_array(v):
+            text += "".join(_table(key, item, array=True) for item in v)
+    return text
+
+
+def _is_table(v) -> bool:
+    return isinstance(v, dict)
+
+
+def _is_table_array(v) -> bool:
+    return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
 
 
 def dump_scenario(doc: dict, header: str = "") -> str:
-    """TOML text of a scenario document: ``header`` as comment lines, sections by tomli_w, then one
-    compact ``[[vehicles]]`` table per vehicle with a control point per line."""
+    """TOML text of a scenario document, ``header`` first as comment lines.  Compact and readable: short
+    arrays inline, a list of lists (control points, digraphs) one element per line."""
     lines = [f"# {h}".rstrip() for h in header.splitlines()]
     text = "\n".join(lines) + ("\n\n" if lines else "")
-    text += tomli_w.dumps({k: v for k, v in doc.items() if k != "vehicles"})
-    for v in doc.get("vehicles", []):
-        text += "\n[[vehicles]]\n"
-        for k, val in v.items():
-            if k == "control_points":
-                text += "control_points = [\n" + "".join(f"    {_inline(p)},\n" for p in val) + "]\n"
-            else:
-                text += f"{k} = {_inline(val)}\n"
-    return text
+    return text + _table("", doc).lstrip("\n")
