@@ -1,0 +1,172 @@
+"""Parameter tables of the two personalities, and the MAVLink parameter-value encodings.
+
+Only the parameters that change what this simulated autopilot does are listed (plus the system id).
+Values are stored in the real autopilot's units (ArduCopter: cm, cm/s, centidegrees; PX4: SI) and
+``Limits`` turns them into the SI figures the autopilot uses.
+
+Wire encoding of PARAM_VALUE.param_value (a float32 field):
+* ArduPilot casts every value to float ("C cast"), whatever its declared type;
+* PX4 sends integer types byte-wise: the int32 bits are reinterpreted as the float32 field
+  (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), so MAVSDK and QGC read them back exactly.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from dataclasses import dataclass
+
+MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
+MAV_PARAM_TYPE_INT32 = 6
+MAV_PARAM_TYPE_REAL32 = 9
+
+
+@dataclass
+class Param:
+    """One parameter: value, MAV_PARAM_TYPE, accepted range [lo, hi]."""
+
+    value: float
+    ptype: int
+    lo: float
+    hi: float
+
+    @property
+    def is_int(self) -> bool:
+        return self.ptype != MAV_PARAM_TYPE_REAL32
+
+
+def _ardupilot(sysid: int) -> dict[str, Param]:
+    return {
+        "SYSID_THISMAV": Param(sysid, MAV_PARAM_TYPE_INT16, 1, 255),
+        "GUID_TIMEOUT": Param(3.0, MAV_PARAM_TYPE_REAL32, 0.1, 5.0),
+        "WPNAV_SPEED": Param(500.0, MAV_PARAM_TYPE_REAL32, 10.0, 2000.0),
+        "WPNAV_SPEED_UP": Param(250.0, MAV_PARAM_TYPE_REAL32, 10.0, 1000.0),
+        "WPNAV_SPEED_DN": Param(150.0, MAV_PARAM_TYPE_REAL32, 10.0, 500.0),
+        "WPNAV_ACCEL": Param(250.0, MAV_PARAM_TYPE_REAL32, 50.0, 500.0),
+        "LAND_SPEED": Param(50.0, MAV_PARAM_TYPE_INT16, 30.0, 200.0),
+        "ANGLE_MAX": Param(3000.0, MAV_PARAM_TYPE_INT16, 1000.0, 8000.0),
+        "DISARM_DELAY": Param(10.0, MAV_PARAM_TYPE_INT8, 0.0, 127.0),
+        "RTL_ALT": Param(1500.0, MAV_PARAM_TYPE_INT32, 200.0, 300000.0),
+    }
+
+
+def _px4(sysid: int) -> dict[str, Param]:
+    return {
+        "MAV_SYS_ID": Param(sysid, MAV_PARAM_TYPE_INT32, 1, 250),
+        "COM_OF_LOSS_T": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "COM_OBL_RC_ACT": Param(0, MAV_PARAM_TYPE_INT32, 0, 7),
+        "COM_DISARM_LAND": Param(2.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
+        "COM_DISARM_PRFLT": Param(10.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
+        "MIS_TAKEOFF_ALT": Param(2.5, MAV_PARAM_TYPE_REAL32, 0.0, 100.0),
+        "MPC_TKO_SPEED": Param(1.5, MAV_PARAM_TYPE_REAL32, 0.2, 8.0),
+        "MPC_LAND_SPEED": Param(0.7, MAV_PARAM_TYPE_REAL32, 0.2, 4.0),
+        "MPC_XY_CRUISE": Param(5.0, MAV_PARAM_TYPE_REAL32, 0.1, 20.0),
+        "MPC_XY_VEL_MAX": Param(12.0, MAV_PARAM_TYPE_REAL32, 0.1, 20.0),
+        "MPC_Z_VEL_MAX_UP": Param(3.0, MAV_PARAM_TYPE_REAL32, 0.5, 8.0),
+        "MPC_Z_VEL_MAX_DN": Param(1.5, MAV_PARAM_TYPE_REAL32, 0.5, 4.0),
+        "MPC_TILTMAX_AIR": Param(45.0, MAV_PARAM_TYPE_REAL32, 20.0, 89.0),
+    }
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The SI figures the autopilot needs, read from either personality's table."""
+
+    guided_timeout_s: float  # GUID_TIMEOUT (ArduCopter); for PX4 the offboard loss time COM_OF_LOSS_T
+    climb_speed: float  # takeoff climb rate, m/s
+    land_speed: float  # final descent rate, m/s
+    descent_speed: float  # descent rate high above the ground (ArduCopter above 10 m), m/s
+    cruise_speed: float  # RTL horizontal speed, m/s
+    preflight_disarm_s: float  # disarm if armed on the ground this long without taking off (<= 0: never)
+    landed_disarm_s: float  # disarm this long after touching down
+    default_takeoff_alt: float  # takeoff altitude when the command leaves it out (PX4 MIS_TAKEOFF_ALT)
+    rtl_alt: float  # minimum return altitude, m
+    offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
+
+
+class ParamTable:
+    """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them."""
+
+    def __init__(self, personality: str, sysid: int) -> None:
+        self.px4 = personality == "px4"
+        self._params = _px4(sysid) if self.px4 else _ardupilot(sysid)
+        self._names = list(self._params)
+        self._limits: Limits | None = None
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def names(self) -> list[str]:
+        return list(self._names)
+
+    def index(self, name: str) -> int:
+        return self._names.index(name)
+
+    def name_at(self, index: int) -> str | None:
+        return self._names[index] if 0 <= index < len(self._names) else None
+
+    def get(self, name: str) -> float:
+        return self._params[name].value
+
+    def has(self, name: str) -> bool:
+        return name in self._params
+
+    def ptype(self, name: str) -> int:
+        return self._params[name].ptype
+
+    def set(self, name: str, value: float) -> bool:
+        """Set ``name`` to ``value`` if known, finite and in range (integers rounded); True if set."""
+        p = self._params.get(name)
+        if p is None or not math.isfinite(value) or not p.lo <= value <= p.hi:
+            return False
+        p.value = float(round(value)) if p.is_int else float(value)
+        self._limits = None
+        return True
+
+    def wire_value(self, name: str) -> float:
+        """PARAM_VALUE.param_value of ``name`` in this personality's encoding."""
+        p = self._params[name]
+        if self.px4 and p.is_int:
+            return struct.unpack("<f", struct.pack("<i", int(p.value)))[0]
+        return float(p.value)
+
+    def from_wire(self, name: str, wire: float, ptype: int) -> float:
+        """Decode PARAM_SET.param_value (``ptype`` as sent) for ``name``."""
+        if self.px4 and ptype != MAV_PARAM_TYPE_REAL32:
+            return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+        return float(wire)
+
+    def limits(self) -> Limits:
+        """SI limits for the autopilot (cached until the next successful ``set``)."""
+        if self._limits is None:
+            self._limits = self._compute_limits()
+        return self._limits
+
+    def _compute_limits(self) -> Limits:
+        g = self.get
+        if self.px4:
+            return Limits(
+                guided_timeout_s=g("COM_OF_LOSS_T"),
+                climb_speed=g("MPC_TKO_SPEED"),
+                land_speed=g("MPC_LAND_SPEED"),
+                descent_speed=g("MPC_LAND_SPEED"),
+                cruise_speed=g("MPC_XY_CRUISE"),
+                preflight_disarm_s=g("COM_DISARM_PRFLT"),
+                landed_disarm_s=max(g("COM_DISARM_LAND"), 0.0),
+                default_takeoff_alt=g("MIS_TAKEOFF_ALT"),
+                rtl_alt=30.0,
+                offboard_loss_action=int(g("COM_OBL_RC_ACT")),
+            )
+        return Limits(
+            guided_timeout_s=g("GUID_TIMEOUT"),
+            climb_speed=g("WPNAV_SPEED_UP") / 100.0,
+            land_speed=g("LAND_SPEED") / 100.0,
+            descent_speed=g("WPNAV_SPEED_DN") / 100.0,
+            cruise_speed=g("WPNAV_SPEED") / 100.0,
+            preflight_disarm_s=g("DISARM_DELAY"),
+            landed_disarm_s=1.0,
+            default_takeoff_alt=0.0,
+            rtl_alt=g("RTL_ALT") / 100.0,
+            offboard_loss_action=0,
+        )
