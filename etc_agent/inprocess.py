@@ -23,6 +23,7 @@ import numpy as np
 from etc_agent.agent_core import AgentCore, SetpointENU
 from etc_agent.summary import Trace, summarize
 from network.gate_rules import GateCore
+from network.packet import Sample
 from network.scenario import Scenario
 
 
@@ -41,12 +42,14 @@ class VehicleModel(Protocol):
 @dataclass
 class PrescribedErrorVehicle:
     """A perfect path follower with a prescribed path-following error: the vehicle is at
-    ``setpoint + e0 exp(-t / tau)`` (the initial offset decaying), the model of the pure coordination
-    simulation (issue 2)."""
+    ``pd(gamma(t)) + e0 exp(-t / tau)`` (the initial offset decaying), the model of the pure coordination
+    simulation (issue 2).  Between setpoints it moves with the setpoint's velocity, as a follower of the
+    continuous reference would."""
 
     e0: np.ndarray
     tau: float = 2.0
     sp: SetpointENU | None = None
+    t_sp: float = 0.0
     t: float = 0.0
 
     def advance(self, t: float) -> None:
@@ -59,10 +62,10 @@ class PrescribedErrorVehicle:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         e, de = self.error()
         assert self.sp is not None
-        return self.sp.pos + e, self.sp.vel + de
+        return self.sp.pos + self.sp.vel * (self.t - self.t_sp) + e, self.sp.vel + de
 
     def command(self, sp: SetpointENU, t: float) -> None:
-        self.sp = sp
+        self.sp, self.t_sp = sp, t
 
 
 @dataclass
@@ -75,6 +78,7 @@ class FleetRun:
     gate: GateCore
     summary: dict
     agents: dict[int, AgentCore] = field(repr=False, default_factory=dict)
+    samples: dict[int, list[Sample]] = field(repr=False, default_factory=dict)
 
 
 def run_inprocess(
@@ -85,11 +89,14 @@ def run_inprocess(
     t_end: float | None = None,
     margin_s: float = 1.0,
     on_tick: Callable[[float, dict[int, AgentCore]], None] | None = None,
+    keep_samples: bool = False,
 ) -> FleetRun:
-    """Fly ``scenario`` with the given vehicle models until ``t_end`` (default t_f + margin)."""
+    """Fly ``scenario`` with the given vehicle models until ``t_end`` (default t_f + margin);
+    ``keep_samples`` keeps every sample taken (with its first own plan sample) in ``FleetRun.samples``."""
     agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
     gate = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
     traces = {vid: Trace(vid) for vid in agents}
+    samples = {vid: [a.coord.own] for vid, a in agents.items()} if keep_samples else {}
     t_stop = scenario.t_f + margin_s if t_end is None else t_end
     for vid, a in agents.items():
         vehicles[vid].command(a.setpoint(), 0.0)
@@ -108,6 +115,8 @@ def run_inprocess(
                 gate.on_packet(vid, data, t)
             tr = traces[vid]
             tr.sample_times.extend(s.t_k for s in out.samples)
+            if keep_samples:
+                samples[vid].extend(out.samples)
             c = a.coord
             tr.add(t, c.gamma, c.gamma_dot, pos, pos - a.path(c.gamma))
         if on_tick is not None:
@@ -124,7 +133,7 @@ def run_inprocess(
         gamma_dot_d=scenario.coordination.pace[-1][1],
     )
     summary.update(mode="inprocess", comm=comm)
-    return FleetRun(scenario, comm, list(traces.values()), gate, summary, agents)
+    return FleetRun(scenario, comm, list(traces.values()), gate, summary, agents, samples)
 
 
 def prescribed_vehicles(scenario: Scenario, tau: float = 2.0) -> dict[int, VehicleModel]:
