@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from collections import Counter
+from dataclasses import dataclass, field
 from typing import Any
 
 from network.clock import MissionClock
@@ -192,3 +193,42 @@ def decode_status(data: bytes, fleet: str | None = None, key_id: int | None = No
         pid=pid,
         detail=_string(doc, "detail", max_len=500),
     )
+
+
+@dataclass
+class MissionLatch:
+    """Which announcement a process goes by, from the messages it is offered (first valid start wins).
+
+    Rules: an invalid message is counted ``rejected_<reason>``; the first valid ``start`` fixes the
+    mission; the same start again is a ``duplicate``; a start with other values is ``rejected_conflict``
+    (a stranger or a second launcher cannot move the clock of a running fleet); an ``abort`` is accepted
+    before the start or for the epoch of the current mission, else ``rejected_conflict``.
+    """
+
+    fleet: str
+    current: MissionAnnouncement | None = None
+    aborted: MissionAnnouncement | None = None
+    counts: Counter = field(default_factory=Counter)
+
+    def offer(self, data: bytes) -> str:
+        """Judge one message; returns its outcome: start, abort, duplicate or rejected_<reason>."""
+        try:
+            m = decode_mission(data, fleet=self.fleet)
+        except MessageError as exc:
+            outcome = f"rejected_{exc.reason}"
+        else:
+            if m.kind == "start":
+                if self.current is None:
+                    self.current, outcome = m, "start"
+                else:
+                    outcome = "duplicate" if m == self.current else "rejected_conflict"
+            elif self.current is None or m.epoch == self.current.epoch:
+                if self.aborted is None:
+                    self.aborted = m
+                outcome = "abort"
+            else:
+                outcome = "rejected_conflict"
+        self.counts[outcome] += 1
+        if outcome.startswith("rejected_"):
+            self.counts["rejected"] += 1
+        return outcome

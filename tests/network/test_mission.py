@@ -133,3 +133,24 @@ def test_keys():
     ):
         assert key_id(bad, "etc/f1/tx") is None
     assert key_id("etc/f1/tx/0", "etc/f1/tx") is None
+
+
+def test_latch_first_start_wins_abort_needs_same_epoch():
+    from network.mission import MissionLatch
+
+    latch = MissionLatch("paper5")
+    assert latch.offer(b"junk") == "rejected_json"
+    other_fleet = MissionAnnouncement("other", M.epoch, 4.0, 21.1)
+    assert latch.offer(encode_mission(other_fleet)) == "rejected_fleet"
+    assert latch.offer(encode_mission(M)) == "start"
+    assert latch.offer(encode_mission(M)) == "duplicate"
+    moved = MissionAnnouncement("paper5", M.epoch + 5, 4.0, 21.1)
+    assert latch.offer(encode_mission(moved)) == "rejected_conflict"
+    assert latch.current == M
+    stray_abort = MissionAnnouncement("paper5", M.epoch + 5, 4.0, 21.1, kind="abort")
+    assert latch.offer(encode_mission(stray_abort)) == "rejected_conflict"
+    assert latch.aborted is None
+    abort = MissionAnnouncement("paper5", M.epoch, 4.0, 21.1, kind="abort", reason="stop")
+    assert latch.offer(encode_mission(abort)) == "abort"
+    assert latch.aborted == abort
+    assert latch.counts["rejected"] == 4

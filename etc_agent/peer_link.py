@@ -1,0 +1,218 @@
+"""The agent's zenoh edge: samples out on ``tx/<id>``, validated samples in from ``rx/<id>``, liveliness,
+the mission announcement and the agent's status report.  Shell only: no coordination logic here.
+
+* Received packets are validated in the subscriber callback by the caller's
+  :class:`network.packet.SampleFilter` (its ``receiver`` is set to this agent's id, so packets addressed to
+  another agent or claiming to come from this one are rejected) against mission time ``now()``; new
+  samples are queued for :meth:`PeerLink.drain`, duplicates (resends) and rejections are counted.  Whether
+  the sender is an in-neighbour at the sample's time is for the caller to check against the schedule.
+* ``now``: a callable giving mission time; by default the clock of the mission announcement, and before
+  one is known packets are rejected as ``no_mission``.
+* Mission: the announcement on ``etc/<fleet>/mission`` is taken by a :class:`network.mission.MissionLatch`
+  (first valid start wins); on opening, and every 0.5 s while :meth:`wait_mission` waits, the link also
+  queries the key, so an agent (re)started after the announcement still gets it.
+* Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
+  latest report, so a monitor started later can ask for it.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+import traceback
+from collections import Counter
+from collections.abc import Callable
+from types import TracebackType
+
+import zenoh
+
+from network.keys import FleetKeys
+from network.mission import AgentStatus, MissionAnnouncement, MissionLatch, encode_status
+from network.packet import Packet, SampleFilter, encode
+from network.zenoh_config import ZenohSettings, open_session
+
+
+class PeerLink:
+    """``with PeerLink(fleet, my_id, settings, filter) as link: link.publish(p); link.drain()``."""
+
+    def __init__(
+        self,
+        fleet: str,
+        my_id: int,
+        settings: ZenohSettings,
+        filter: SampleFilter,
+        now: Callable[[], float] | None = None,
+        max_queue: int = 10_000,
+    ) -> None:
+        self.fleet = fleet
+        self.my_id = my_id
+        self.settings = settings
+        self.filter = filter
+        if filter.receiver is None:
+            filter.receiver = my_id
+        self.keys = FleetKeys(fleet)
+        self.latch = MissionLatch(fleet)
+        self.max_queue = max_queue
+        self._now = now
+        self._cv = threading.Condition()
+        self._queue: list[Packet] = []
+        self._counts: Counter = Counter()
+        self._status: bytes | None = None
+        self._session: zenoh.Session | None = None
+        self._entities: list = []  # declared subscribers, queryables, tokens: alive while referenced
+        self._tx: zenoh.Publisher | None = None
+        self._ready: zenoh.Publisher | None = None
+
+    # -- lifecycle ----------------------------------------------------------------------------------
+    def __enter__(self) -> PeerLink:
+        try:
+            s = self._session = open_session(self.settings)
+            self._tx = s.declare_publisher(
+                self.keys.tx(self.my_id), express=True, priority=zenoh.Priority.REAL_TIME
+            )
+            self._ready = s.declare_publisher(self.keys.ready(self.my_id))
+            self._entities.append(s.declare_subscriber(self.keys.rx(self.my_id), self._on_rx))
+            self._entities.append(s.declare_subscriber(self.keys.mission, self._on_mission))
+            self._entities.append(s.declare_queryable(self.keys.ready(self.my_id), self._on_status_query))
+            self._entities.append(s.liveliness().declare_token(self.keys.alive(self.my_id)))
+            self._query_mission()
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def __exit__(
+        self, et: type[BaseException] | None, ev: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    # -- samples ------------------------------------------------------------------------------------
+    def publish(self, packet: Packet) -> None:
+        """Send a sample (or a resend) on ``tx/<my_id>``."""
+        if self._tx is None:
+            raise RuntimeError("PeerLink is not open")
+        self._tx.put(encode(packet))
+        with self._cv:
+            self._counts["sent"] += 1
+
+    def drain(self) -> list[Packet]:
+        """The new, valid samples received since the last call, in arrival order."""
+        with self._cv:
+            out, self._queue = self._queue, []
+        return out
+
+    @property
+    def counts(self) -> Counter:
+        """sent, received, accepted, duplicate, rejected and rejected_<reason>, queue_overflow,
+        mission_<outcome>, internal_error."""
+        with self._cv:
+            c = Counter(self._counts)
+            c.update(self.filter.counts)
+            c.update({f"mission_{k}": v for k, v in self.latch.counts.items()})
+        return c
+
+    def _on_rx(self, sample: zenoh.Sample) -> None:
+        try:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            data = sample.payload.to_bytes()
+            with self._cv:
+                self._counts["received"] += 1
+                now = self._mission_now()
+                if now is None:
+                    self.filter.counts["rejected"] += 1
+                    self.filter.counts["rejected_no_mission"] += 1
+                    return
+                p = self.filter.accept(data, None, now)
+                if p is None:
+                    return
+                if len(self._queue) >= self.max_queue:
+                    self._counts["queue_overflow"] += 1
+                    return
+                self._queue.append(p)
+        except Exception:
+            self._internal_error()
+
+    def _mission_now(self) -> float | None:
+        if self._now is not None:
+            return self._now()
+        m = self.latch.current
+        return m.clock().now() if m is not None else None
+
+    # -- mission ------------------------------------------------------------------------------------
+    def mission(self) -> MissionAnnouncement | None:
+        """The start announcement, once one has been received."""
+        return self.latch.current
+
+    def aborted(self) -> MissionAnnouncement | None:
+        """The abort message, if the fleet was told to stop."""
+        return self.latch.aborted
+
+    def wait_mission(self, timeout: float) -> MissionAnnouncement | None:
+        """Block up to ``timeout`` wall seconds for the start announcement (None if none came)."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self.latch.current is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cv.wait(min(left, 0.5))
+                if self.latch.current is None:
+                    self._cv.release()
+                    try:
+                        self._query_mission()
+                    finally:
+                        self._cv.acquire()
+            return self.latch.current
+
+    def _on_mission(self, sample: zenoh.Sample) -> None:
+        try:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._offer_mission(sample.payload.to_bytes())
+        except Exception:
+            self._internal_error()
+
+    def _on_mission_reply(self, reply: zenoh.Reply) -> None:
+        try:
+            if reply.ok is not None:
+                self._offer_mission(reply.ok.payload.to_bytes())
+        except Exception:
+            self._internal_error()
+
+    def _offer_mission(self, data: bytes) -> None:
+        with self._cv:
+            self.latch.offer(data)
+            self._cv.notify_all()
+
+    def _query_mission(self) -> None:
+        if self._session is not None:
+            self._session.get(self.keys.mission, self._on_mission_reply, timeout=0.5)
+
+    # -- status -------------------------------------------------------------------------------------
+    def report(
+        self, state: str, position_enu: tuple[float, float, float] | None = None, detail: str = ""
+    ) -> AgentStatus:
+        """Publish this agent's status (``state`` one of network.mission.STATES) on ``ready/<my_id>``."""
+        if self._ready is None:
+            raise RuntimeError("PeerLink is not open")
+        st = AgentStatus(self.fleet, self.my_id, state, position_enu, os.getpid(), detail)
+        data = encode_status(st)
+        self._status = data
+        self._ready.put(data)
+        return st
+
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        try:
+            if self._status is not None:
+                query.reply(self.keys.ready(self.my_id), self._status)
+        except Exception:
+            self._internal_error()
+
+    def _internal_error(self) -> None:
+        with self._cv:
+            self._counts["internal_error"] += 1
+        traceback.print_exc(file=sys.stderr)
