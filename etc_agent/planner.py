@@ -170,20 +170,17 @@ def verify(
 
 
 def _worst_max(curves: Sequence[Bezier], tol: float) -> Bound:
-    """The largest certified max norm over ``curves``; curves whose hull bound is below the best lower
-    bound found so far cannot hold the maximum and are skipped."""
-    order = sorted(curves, key=lambda c: -c.norm_bound())
-    best: Bound | None = None
-    for c in order:
-        if best is not None and c.norm_bound() <= best.lower:
+    """The largest certified max norm over ``curves`` (``t_at`` attains ``lower``).  A curve whose hull
+    bound is below the best lower bound found so far cannot hold the maximum and is skipped."""
+    lower, upper, t_at = -math.inf, -math.inf, 0.0
+    for c in sorted(curves, key=lambda c: -c.norm_bound()):
+        if c.norm_bound() <= lower:
             break
         b = certified_max_norm(c, tol)
-        if best is None or b.upper > best.upper:
-            best = Bound(max(b.lower, best.lower if best else -math.inf), b.upper, b.t_at)
-        elif b.lower > best.lower:
-            best = Bound(b.lower, best.upper, b.t_at)
-    assert best is not None
-    return best
+        upper = max(upper, b.upper)
+        if b.lower > lower:
+            lower, t_at = b.lower, b.t_at
+    return Bound(lower, upper, t_at)
 
 
 # -- the quadratic cost and the linear structure of the control points ----------------------------------
