@@ -1,13 +1,17 @@
 """Cascaded multicopter flight controller: position -> velocity -> thrust vector -> attitude -> rate -> mixer.
 
 One :meth:`FlightController.update` per physics step (deterministic, no I/O), on plain floats for speed.
+The velocity-only mode (no position) tracks ``v_r`` directly.
 
 * Reference: the held setpoint is propagated kinematically from the moment it was set, as ArduCopter's
   guided mode does with a position+velocity+acceleration target (``p_r = p + v s + a s^2 / 2``,
   ``v_r = v + a s``, ``s`` = time since the setpoint), so a 50 Hz stream gives a smooth reference.
 * Position P:       ``v_c = v_r + Kp (p_r - p)``, horizontal speed and vertical up/down limits.
-* Velocity PI:      ``a_c = a_r + Kv (v_c - v) + I``,  ``I' = Ki (v_c - v)``; the integrator is clamped and
-  frozen while the output saturates (anti-windup); ``|a_c|`` limited horizontally and vertically.
+* Velocity PI:      ``a_c = a_r + Kv (v_c - v) + I + D(v_c)/m``, ``I' = Ki (v_c - v)``, ``D`` the airframe's
+  drag model (a feed-forward of the still-air drag at the commanded velocity); the integrator is clamped
+  and frozen while the output saturates (anti-windup); ``|a_c|`` limited horizontally and vertically.
+* Loop rates:       the outer loops (reference to desired attitude) run every ``outer_divider``-th step
+  (200 Hz at 400 Hz), attitude, rate and mixer every step, as PX4 splits its position and rate loops.
 * Thrust vector:    ``f = m (a_c - g e_z)`` (NED), vertical component kept first: the horizontal part is
   scaled down to the tilt limit.  Collective thrust = ``f`` projected on the current body ``-z`` axis.
 * Attitude:         desired body z = ``-f/|f|`` with the reference heading; PX4's reduced-attitude law
@@ -34,13 +38,14 @@ from sitl_vehicle.physics import QuadPhysics
 class ControllerGains:
     """Loop gains (SI units; accelerations per unit error)."""
 
-    pos_p_xy: float = 1.0  # 1/s, (m/s) per m
-    pos_p_z: float = 1.0  # 1/s
-    vel_p_xy: float = 2.5  # 1/s, (m/s^2) per (m/s)
-    vel_i_xy: float = 1.0  # 1/s^2
-    vel_p_z: float = 4.0  # 1/s
-    vel_i_z: float = 2.0  # 1/s^2
+    pos_p_xy: float = 1.5  # 1/s, (m/s) per m
+    pos_p_z: float = 1.5  # 1/s
+    vel_p_xy: float = 3.5  # 1/s, (m/s^2) per (m/s)
+    vel_i_xy: float = 0.5  # 1/s^2
+    vel_p_z: float = 5.0  # 1/s
+    vel_i_z: float = 1.0  # 1/s^2
     vel_i_limit: float = 3.0  # m/s^2, bound of each velocity integrator's output
+    drag_ff: float = 1.0  # 1, share of the airframe's drag model fed forward at the commanded velocity
     att_p_rp: float = 8.0  # 1/s, (rad/s) per rad of tilt error
     att_p_yaw: float = 3.0  # 1/s, (rad/s) per rad of heading error
     rate_p_rp: float = 20.0  # 1/s, (rad/s^2) per (rad/s)
@@ -77,19 +82,38 @@ def wrap_pi(a: float) -> float:
 
 
 class FlightController:
-    """The cascade, its integrators and the target it follows (see the module docstring)."""
+    """The cascade, its integrators and the target it follows (see the module docstring).
+
+    The outer loops (reference, position, velocity, thrust vector, desired attitude) run on every
+    ``outer_divider``-th call, the attitude and rate loops and the mixer on every call.
+    """
 
     def __init__(
         self,
         airframe: Airframe | None = None,
         gains: ControllerGains | None = None,
         limits: ControllerLimits | None = None,
+        outer_divider: int = 2,
     ) -> None:
-        self.airframe = airframe or Airframe()
-        self.gains = gains or ControllerGains()
-        self.limits = limits or ControllerLimits()
-        af = self.airframe
+        self.airframe = af = airframe or Airframe()
+        self.gains = g = gains or ControllerGains()
+        self.limits = lim = limits or ControllerLimits()
+        if outer_divider < 1:
+            raise ValueError(f"outer_divider must be >= 1, got {outer_divider!r}")
+        self.outer_divider = int(outer_divider)
+        # Constants of the hot path, flattened once.
+        self._mass, self._grav = af.mass, af.gravity
+        self._inertia = af.inertia
+        cl, cq = af.drag_linear, af.drag_quadratic
+        k = g.drag_ff / af.mass
+        self._drag = (k * cl[0], k * cq[0], k * cl[1], k * cq[1], k * cl[2], k * cq[2])
+        self._tan_tilt = math.tan(lim.max_tilt)
+        self._yaw_weight = min(1.0, g.att_p_yaw / g.att_p_rp)
         self._t_idle = af.max_thrust_per_motor * af.thrust_fraction(af.spin_armed)  # N per motor
+        self._t_max = af.max_thrust_per_motor
+        self._d4 = 4.0 * af.arm_offset
+        self._km4 = 4.0 * af.yaw_torque_coeff
+        self._expo = af.thrust_expo
         self.idle_command = af.spin_armed
         self.saturated_xy = False  # tilt or acceleration limit active (diagnostic)
         self.saturated_mixer = False
@@ -97,11 +121,14 @@ class FlightController:
         self.reset()
 
     def reset(self) -> None:
-        """Zero the integrators and filters (on the ground, at arming)."""
+        """Zero the integrators and filters (on the ground, at arming); the outer loop runs next call."""
         self.vi_x = self.vi_y = self.vi_z = 0.0
         self.ri_x = self.ri_y = self.ri_z = 0.0
         self._w_prev: tuple[float, float, float] | None = None
         self._dw = (0.0, 0.0, 0.0)
+        self._count = 0
+        self._f = (0.0, 0.0, -self._mass * self._grav)
+        self._qd = (1.0, 0.0, 0.0, 0.0)
 
     def set_target(
         self,
@@ -113,7 +140,6 @@ class FlightController:
     ) -> None:
         """Follow this target from now on (NED m, m/s, m/s^2, rad, rad/s); None = not controlled."""
         self.has_pos = pos is not None
-        self.has_vel = vel is not None
         self.t_pos = tuple(pos) if pos is not None else (0.0, 0.0, 0.0)
         self.t_vel = tuple(vel) if vel is not None else (0.0, 0.0, 0.0)
         self.t_acc = tuple(acc) if acc is not None else (0.0, 0.0, 0.0)
@@ -121,25 +147,24 @@ class FlightController:
         self.t_yaw_rate = yaw_rate or 0.0
         self.age = 0.0
 
-    def update(self, b: QuadPhysics, dt: float) -> tuple[float, float, float, float]:
-        """Motor commands (0..1) for the body ``b`` now; advances the reference and integrators by ``dt``."""
-        g, lim, af = self.gains, self.limits, self.airframe
-        mass, grav = af.mass, af.gravity
+    def _outer(self, b: QuadPhysics, dt: float) -> None:
+        """Reference -> position -> velocity -> thrust vector ``_f`` and desired attitude ``_qd``."""
+        g, lim = self.gains, self.limits
+        mass = self._mass
         s = self.age
         self.age = s + dt
         ax_r, ay_r, az_r = self.t_acc
-        vx_r = self.t_vel[0] + ax_r * s
-        vy_r = self.t_vel[1] + ay_r * s
-        vz_r = self.t_vel[2] + az_r * s
+        vx0, vy0, vz0 = self.t_vel
+        vx_r, vy_r, vz_r = vx0 + ax_r * s, vy0 + ay_r * s, vz0 + az_r * s
         yaw_r = self.t_yaw + self.t_yaw_rate * s
 
         # Position P -> velocity command, with speed limits.
         if self.has_pos:
             h = 0.5 * s * s
             px0, py0, pz0 = self.t_pos
-            vx0, vy0, vz0 = self.t_vel
-            vcx = vx_r + g.pos_p_xy * (px0 + vx0 * s + ax_r * h - b.px)
-            vcy = vy_r + g.pos_p_xy * (py0 + vy0 * s + ay_r * h - b.py)
+            kp = g.pos_p_xy
+            vcx = vx_r + kp * (px0 + vx0 * s + ax_r * h - b.px)
+            vcy = vy_r + kp * (py0 + vy0 * s + ay_r * h - b.py)
             vcz = vz_r + g.pos_p_z * (pz0 + vz0 * s + az_r * h - b.pz)
         else:
             vcx, vcy, vcz = vx_r, vy_r, vz_r
@@ -150,11 +175,18 @@ class FlightController:
             vcy *= k
         vcz = _clamp(vcz, -lim.max_speed_up, lim.max_speed_down)
 
+        # Drag feed-forward: the airframe's drag at the commanded velocity (still air, heading yaw_r).
+        cy, sy = math.cos(yaw_r), math.sin(yaw_r)
+        bx, by = cy * vcx + sy * vcy, cy * vcy - sy * vcx
+        lx, qx_, ly, qy_, lz, qz_ = self._drag
+        dbx = (lx + qx_ * abs(bx)) * bx
+        dby = (ly + qy_ * abs(by)) * by
         # Velocity PI -> acceleration command, with limits.
         ex, ey, ez = vcx - b.vx, vcy - b.vy, vcz - b.vz
-        acx = ax_r + g.vel_p_xy * ex + self.vi_x
-        acy = ay_r + g.vel_p_xy * ey + self.vi_y
-        acz = az_r + g.vel_p_z * ez + self.vi_z
+        kv = g.vel_p_xy
+        acx = ax_r + kv * ex + self.vi_x + cy * dbx - sy * dby
+        acy = ay_r + kv * ey + self.vi_y + sy * dbx + cy * dby
+        acz = az_r + g.vel_p_z * ez + self.vi_z + (lz + qz_ * abs(vcz)) * vcz
         sat_xy = False
         a_h = math.sqrt(acx * acx + acy * acy)
         if a_h > lim.max_accel_xy:
@@ -167,58 +199,70 @@ class FlightController:
 
         # Thrust vector (NED force the rotors must give), vertical first, tilt-limited.
         fx, fy = mass * acx, mass * acy
-        fz = mass * (acz - grav)
-        fz_max = -lim.min_thrust_ratio * mass * grav
+        fz = mass * (acz - self._grav)
+        fz_max = -lim.min_thrust_ratio * mass * self._grav
         if fz > fz_max:
             fz = fz_max
             sat_z = True
         f_h = math.sqrt(fx * fx + fy * fy)
-        f_h_max = -fz * math.tan(lim.max_tilt)
+        f_h_max = -fz * self._tan_tilt
         if f_h > f_h_max:
             k = f_h_max / f_h
             fx *= k
             fy *= k
             sat_xy = True
         self.saturated_xy = sat_xy
+        self._f = (fx, fy, fz)
 
         # Velocity integrators: integrate unless the output is saturated (conditional anti-windup).
         il = g.vel_i_limit
         if not sat_xy:
-            self.vi_x = _clamp(self.vi_x + g.vel_i_xy * ex * dt, -il, il)
-            self.vi_y = _clamp(self.vi_y + g.vel_i_xy * ey * dt, -il, il)
+            ki = g.vel_i_xy * dt
+            self.vi_x = _clamp(self.vi_x + ki * ex, -il, il)
+            self.vi_y = _clamp(self.vi_y + ki * ey, -il, il)
         if not sat_z:
             self.vi_z = _clamp(self.vi_z + g.vel_i_z * ez * dt, -il, il)
 
-        qw, qx, qy, qz = b.qw, b.qx, b.qy, b.qz
-        # Current body z axis in NED (third column of R(q)).
-        zx = 2.0 * (qx * qz + qw * qy)
-        zy = 2.0 * (qy * qz - qw * qx)
-        zz = 1.0 - 2.0 * (qx * qx + qy * qy)
-        collective = -(fx * zx + fy * zy + fz * zz)
-
-        if b.landed and -fz <= 1.02 * mass * grav:
-            self.reset()
-            c = self.idle_command
-            return c, c, c, c
-
-        # Desired attitude: body z along -f, heading yaw_r.
+        # Desired attitude: body z along -f, heading yaw_r; y_d = z_d x (cos, sin, 0), x_d = y_d x z_d.
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
         dzx, dzy, dzz = -fx / fn, -fy / fn, -fz / fn
-        cy, sy = math.cos(yaw_r), math.sin(yaw_r)
-        # y_d = z_d x (cos, sin, 0), normalised; x_d = y_d x z_d.
         yx, yy, yz = -dzz * sy, dzz * cy, dzx * sy - dzy * cy
         n = 1.0 / math.sqrt(yx * yx + yy * yy + yz * yz)
         yx, yy, yz = yx * n, yy * n, yz * n
         xx, xy, xz = yy * dzz - yz * dzy, yz * dzx - yx * dzz, yx * dzy - yy * dzx
-        dw, dx, dy, dz_ = _quat_from_columns(xx, xy, xz, yx, yy, yz, dzx, dzy, dzz)
+        self._qd = _quat_from_columns(xx, xy, xz, yx, yy, yz, dzx, dzy, dzz)
+
+    def update(self, b: QuadPhysics, dt: float) -> tuple[float, float, float, float]:
+        """Motor commands (0..1) for the body ``b`` now; advances the reference and integrators by ``dt``."""
+        if self._count == 0:
+            self._outer(b, dt * self.outer_divider)
+        self._count += 1
+        if self._count == self.outer_divider:
+            self._count = 0
+        fx, fy, fz = self._f
+        if b.landed and -fz <= 1.02 * self._mass * self._grav:
+            self.reset()
+            c = self.idle_command
+            return c, c, c, c
+        g, lim = self.gains, self.limits
+
+        qw, qx, qy, qz = b.qw, b.qx, b.qy, b.qz
+        # Current body z axis in NED (third column of R(q)); collective = f projected on body -z.
+        zx = 2.0 * (qx * qz + qw * qy)
+        zy = 2.0 * (qy * qz - qw * qx)
+        zz = 1.0 - 2.0 * (qx * qx + qy * qy)
+        collective = -(fx * zx + fy * zy + fz * zz)
+        dw, dx, dy, dz_ = self._qd
+        dzx = 2.0 * (dx * dz_ + dw * dy)
+        dzy = 2.0 * (dy * dz_ - dw * dx)
+        dzz = 1.0 - 2.0 * (dx * dx + dy * dy)
 
         # Reduced attitude: shortest rotation taking the current body z to the desired one (world frame).
         cdot = zx * dzx + zy * dzy + zz * dzz
-        cx, cyy, cz = zy * dzz - zz * dzy, zz * dzx - zx * dzz, zx * dzy - zy * dzx
         rw = math.sqrt(max(0.0, 0.5 * (1.0 + cdot)))
         if rw > 1e-3:
             k = 0.5 / rw
-            rx, ry, rz = cx * k, cyy * k, cz * k
+            rx, ry, rz = (zy * dzz - zz * dzy) * k, (zz * dzx - zx * dzz) * k, (zx * dzy - zy * dzx) * k
             # qd_red = q_red (x) q
             tw = rw * qw - rx * qx - ry * qy - rz * qz
             tx = rw * qx + rx * qw + ry * qz - rz * qy
@@ -229,8 +273,8 @@ class FlightController:
             mz = tw * dz_ - tx * dy + ty * dx - tz * dw
             if mw < 0.0:
                 mw, mz = -mw, -mz
-            ang = 2.0 * math.atan2(mz, mw) * min(1.0, g.att_p_yaw / g.att_p_rp)
-            ow, oz = math.cos(0.5 * ang), math.sin(0.5 * ang)
+            ang = math.atan2(mz, mw) * self._yaw_weight  # half of the weighted heading error
+            ow, oz = math.cos(ang), math.sin(ang)
             dw, dx, dy, dz_ = tw * ow - tz * oz, tx * ow + ty * oz, ty * ow - tx * oz, tz * ow + tw * oz
         # q_e = q^-1 (x) q_d  ->  rate command 2 Krp vec(q_e) (canonical sign).
         ew = qw * dw + qx * dx + qy * dy + qz * dz_
@@ -240,32 +284,30 @@ class FlightController:
         k = 2.0 * g.att_p_rp if ew >= 0.0 else -2.0 * g.att_p_rp
         # Yaw-rate feed-forward: the world z rate in the body frame, R^T (0, 0, r) = r * (third row of R).
         yr = self.t_yaw_rate
-        wcx = _clamp(k * ex_ + yr * 2.0 * (qx * qz - qw * qy), -lim.max_rate_rp, lim.max_rate_rp)
-        wcy = _clamp(k * ey_ + yr * 2.0 * (qy * qz + qw * qx), -lim.max_rate_rp, lim.max_rate_rp)
-        wcz = _clamp(k * ez_ + yr * zz, -lim.max_rate_yaw, lim.max_rate_yaw)
+        mr, my = lim.max_rate_rp, lim.max_rate_yaw
+        wcx = _clamp(k * ex_ + yr * 2.0 * (qx * qz - qw * qy), -mr, mr)
+        wcy = _clamp(k * ey_ + yr * 2.0 * (qy * qz + qw * qx), -mr, mr)
+        wcz = _clamp(k * ez_ + yr * zz, -my, my)
 
-        # Body-rate PID.
+        # Body-rate PID, D on the low-passed measured angular acceleration.
         p, q, r = b.p, b.q, b.r
-        if self._w_prev is None:
-            self._w_prev = (p, q, r)
+        wp = self._w_prev or (p, q, r)
         a_lp = 1.0 - math.exp(-2.0 * math.pi * g.rate_d_cutoff_hz * dt)
-        wp = self._w_prev
         d0, d1, d2 = self._dw
-        d0 += a_lp * ((p - wp[0]) / dt - d0)
-        d1 += a_lp * ((q - wp[1]) / dt - d1)
-        d2 += a_lp * ((r - wp[2]) / dt - d2)
+        inv_dt = 1.0 / dt
+        d0 += a_lp * ((p - wp[0]) * inv_dt - d0)
+        d1 += a_lp * ((q - wp[1]) * inv_dt - d1)
+        d2 += a_lp * ((r - wp[2]) * inv_dt - d2)
         self._dw = (d0, d1, d2)
         self._w_prev = (p, q, r)
         erp, erq, err = wcx - p, wcy - q, wcz - r
-        alx = g.rate_p_rp * erp + self.ri_x - g.rate_d_rp * d0
-        aly = g.rate_p_rp * erq + self.ri_y - g.rate_d_rp * d1
-        alz = g.rate_p_yaw * err + self.ri_z
-        ix, iy, iz = af.inertia
-        tau_x = ix * alx + (iz - iy) * q * r
-        tau_y = iy * aly + (ix - iz) * r * p
-        tau_z = iz * alz + (iy - ix) * p * q
+        kr, kd = g.rate_p_rp, g.rate_d_rp
+        ix, iy, iz = self._inertia
+        tau_x = ix * (kr * erp + self.ri_x - kd * d0) + (iz - iy) * q * r
+        tau_y = iy * (kr * erq + self.ri_y - kd * d1) + (ix - iz) * r * p
+        tau_z = iz * (g.rate_p_yaw * err + self.ri_z) + (iy - ix) * p * q
 
-        c1, c2, c3, c4, sat = self._mix(max(collective, 0.0), tau_x, tau_y, tau_z)
+        c1, c2, c3, c4, sat = self._mix(collective if collective > 0.0 else 0.0, tau_x, tau_y, tau_z)
         self.saturated_mixer = sat
         if not sat:
             rl = g.rate_i_limit
@@ -278,19 +320,21 @@ class FlightController:
         self, collective: float, tau_x: float, tau_y: float, tau_z: float
     ) -> tuple[float, float, float, float, bool]:
         """X-quad mixer with roll/pitch priority; returns the four commands and whether it saturated."""
-        af = self.airframe
-        d4 = 4.0 * af.arm_offset
-        t_lo, t_hi = self._t_idle, af.max_thrust_per_motor
+        t_lo, t_hi = self._t_idle, self._t_max
         # Roll/pitch share of each motor (motor 2 = -motor 1, motor 4 = -motor 3, see airframe.py).
+        d4 = self._d4
         r1 = (tau_y - tau_x) / d4
         r3 = (tau_x + tau_y) / d4
         sat = False
-        rmax = max(abs(r1), abs(r3))
+        a1, a3 = abs(r1), abs(r3)
+        rmax = a1 if a1 > a3 else a3
         span = 0.5 * (t_hi - t_lo)
         if rmax > span:
             k = span / rmax
             r1 *= k
             r3 *= k
+            a1 *= k
+            a3 *= k
             rmax = span
             sat = True
         base = 0.25 * collective
@@ -299,21 +343,31 @@ class FlightController:
             base, sat = lo, True
         elif base > hi:
             base, sat = hi, True
-        # Yaw: motors 1, 2 get +y, motors 3, 4 get -y; take the largest fraction that fits.
-        y = tau_z / (4.0 * af.yaw_torque_coeff)
-        a1, a3 = abs(r1), abs(r3)
+        # Yaw: motors 1, 2 get +y, motors 3, 4 get -y; take the largest share that fits.
+        y = tau_z / self._km4
         up, down = t_hi - base, base - t_lo  # room above and below the collective
         room = min(up - a1, down - a3) if y > 0.0 else min(down - a1, up - a3)
         if abs(y) > room:
-            y = math.copysign(max(0.0, room), y)
+            y = math.copysign(room if room > 0.0 else 0.0, y)
             sat = True
-        tmax = af.max_thrust_per_motor
-        cmd = af.command_for_fraction
+        # Inverse thrust curve per motor: c = (sqrt(a^2 + 4 e f) - a) / (2 e), a = 1 - e, f = T / T_max.
+        e = self._expo
+        if e < 1e-9:
+            return (
+                (base + r1 + y) / t_hi,
+                (base - r1 + y) / t_hi,
+                (base + r3 - y) / t_hi,
+                (base - r3 - y) / t_hi,
+                sat,
+            )
+        a = 1.0 - e
+        a2, k4, k2 = a * a, 4.0 * e / t_hi, 0.5 / e
+        sq = math.sqrt
         return (
-            cmd((base + r1 + y) / tmax),
-            cmd((base - r1 + y) / tmax),
-            cmd((base + r3 - y) / tmax),
-            cmd((base - r3 - y) / tmax),
+            (sq(a2 + k4 * (base + r1 + y)) - a) * k2,
+            (sq(a2 + k4 * (base - r1 + y)) - a) * k2,
+            (sq(a2 + k4 * (base + r3 - y)) - a) * k2,
+            (sq(a2 + k4 * (base - r3 - y)) - a) * k2,
             sat,
         )
 

@@ -107,12 +107,28 @@ class QuadPhysics:
         "touchdown_speed",
         "_dt",
         "_lag",
+        "_k",
     )
 
     def __init__(self, airframe: Airframe | None = None) -> None:
         self.airframe = airframe or Airframe()
         self._dt = -1.0
         self._lag = 0.0
+        af = self.airframe
+        e = af.thrust_expo
+        tm = af.max_thrust_per_motor
+        # Constants of the hot path: T_max (1 - e), T_max e, d, k_m, drag, 1/m, g, inertia.
+        self._k = (
+            tm * (1.0 - e),
+            tm * e,
+            af.arm_offset,
+            af.yaw_torque_coeff,
+            *af.drag_linear,
+            *af.drag_quadratic,
+            1.0 / af.mass,
+            af.gravity,
+            *af.inertia,
+        )
         self.set_state()
 
     def set_state(
@@ -166,11 +182,11 @@ class QuadPhysics:
         self, c1: float, c2: float, c3: float, c4: float, wn: float, we: float, wd: float, dt: float
     ) -> None:
         """Advance by ``dt`` s with motor commands ``c1..c4`` (0..1, held) in wind ``(wn, we, wd)`` (NED)."""
-        af = self.airframe
         if dt != self._dt:
             self._dt = dt
-            self._lag = math.exp(-dt / af.motor_time_constant)
+            self._lag = math.exp(-dt / self.airframe.motor_time_constant)
         lag = self._lag
+        tl, te, d, km, clx, cly, clz, cqx, cqy, cqz, inv_m, grav, ix, iy, iz = self._k
         # Motors: exact first-order response to the held command (NaN or out-of-range commands clamp).
         c1 = min(1.0, max(0.0, c1))
         c2 = min(1.0, max(0.0, c2))
@@ -180,18 +196,14 @@ class QuadPhysics:
         m2 = self.m2 = c2 + (self.m2 - c2) * lag
         m3 = self.m3 = c3 + (self.m3 - c3) * lag
         m4 = self.m4 = c4 + (self.m4 - c4) * lag
-        e = af.thrust_expo
-        lin = 1.0 - e
-        tmax = af.max_thrust_per_motor
-        t1 = tmax * (lin + e * m1) * m1
-        t2 = tmax * (lin + e * m2) * m2
-        t3 = tmax * (lin + e * m3) * m3
-        t4 = tmax * (lin + e * m4) * m4
+        t1 = (tl + te * m1) * m1
+        t2 = (tl + te * m2) * m2
+        t3 = (tl + te * m3) * m3
+        t4 = (tl + te * m4) * m4
         thrust = t1 + t2 + t3 + t4
-        d = af.arm_offset
         tau_x = d * (-t1 + t2 + t3 - t4)
         tau_y = d * (t1 - t2 + t3 - t4)
-        tau_z = af.yaw_torque_coeff * (t1 + t2 - t3 - t4)
+        tau_z = km * (t1 + t2 - t3 - t4)
 
         qw, qx, qy, qz = self.qw, self.qx, self.qy, self.qz
         r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
@@ -209,14 +221,12 @@ class QuadPhysics:
         bx = r00 * ux + r10 * uy + r20 * uz
         by = r01 * ux + r11 * uy + r21 * uz
         bz = r02 * ux + r12 * uy + r22 * uz
-        cl, cq = af.drag_linear, af.drag_quadratic
-        fx = -(cl[0] + cq[0] * abs(bx)) * bx
-        fy = -(cl[1] + cq[1] * abs(by)) * by
-        fz = -(cl[2] + cq[2] * abs(bz)) * bz - thrust
-        inv_m = 1.0 / af.mass
+        fx = -(clx + cqx * abs(bx)) * bx
+        fy = -(cly + cqy * abs(by)) * by
+        fz = -(clz + cqz * abs(bz)) * bz - thrust
         ax = (r00 * fx + r01 * fy + r02 * fz) * inv_m
         ay = (r10 * fx + r11 * fy + r12 * fz) * inv_m
-        az = (r20 * fx + r21 * fy + r22 * fz) * inv_m + af.gravity
+        az = (r20 * fx + r21 * fy + r22 * fz) * inv_m + grav
 
         if self.landed or self.pz >= 0.0:
             if az >= 0.0 and (self.landed or vz >= 0.0):  # pressed onto the ground: friction holds it
@@ -246,7 +256,6 @@ class QuadPhysics:
         self.vx, self.vy, self.vz = nvx, nvy, nvz
         self.ax, self.ay, self.az = ax, ay, az
 
-        ix, iy, iz = af.inertia
         p, q, r = self.p, self.q, self.r
         p += dt * (tau_x - (iz - iy) * q * r) / ix
         q += dt * (tau_y - (ix - iz) * r * p) / iy

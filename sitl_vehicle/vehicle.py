@@ -46,10 +46,13 @@ class Setpoint:
 def _vec3(name: str, v: np.ndarray | None) -> tuple[float, float, float] | None:
     if v is None:
         return None
-    a = np.asarray(v, dtype=float)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    try:
+        x, y, z = (float(c) for c in v)
+    except (TypeError, ValueError):
+        raise ValueError(f"setpoint {name} must be 3 finite numbers, got {v!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
         raise ValueError(f"setpoint {name} must be 3 finite numbers, got {v!r}")
-    return float(a[0]), float(a[1]), float(a[2])
+    return x, y, z
 
 
 def _scalar(name: str, v: float | None) -> float | None:

@@ -90,7 +90,7 @@ class DrydenTurbulence:
         self._rng = np.random.default_rng(self.seed)
         self._samples = self._rng.standard_normal((1, 3))  # stationary start: x_0 ~ N(0, 1)
         self._zi = [np.array([self._a[i] * self._samples[0, i]]) for i in range(3)]
-        self._rows: list[tuple[float, float, float]] = [tuple(self._samples[0])]
+        self._rows: list[tuple[float, float, float]] = [tuple(float(x) for x in self._samples[0])]
 
     def _extend(self, n_needed: int) -> None:
         while len(self._rows) < n_needed:

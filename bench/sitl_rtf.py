@@ -1,0 +1,96 @@
+"""Real-time factor of one SITL quadrotor's physics + flight controller in one process: prints figures.
+
+Real-time factor = simulated seconds / wall seconds (best of ``--repeat`` runs, so other load on a shared
+machine counts as little as possible).  Three cases at ``--rate-hz`` (400 Hz default):
+
+* physics alone, motors at the hover command;
+* ``Vehicle.step`` (physics + controller) hovering on a position setpoint;
+* ``Vehicle.step`` flying a 7 m/s circle fed by position+velocity+acceleration setpoints at 50 Hz, with
+  turbulence and a steady wind (the wind model's cost included).
+
+    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from sitl_vehicle.physics import QuadPhysics
+from sitl_vehicle.vehicle import Setpoint, Vehicle
+from sitl_vehicle.wind import WindModel
+
+
+def best_rtf(run: Callable[[], float], repeat: int) -> float:
+    """Best simulated/wall ratio over ``repeat`` calls of ``run`` (which returns simulated seconds)."""
+    best = 0.0
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        sim = run()
+        best = max(best, sim / (time.perf_counter() - t0))
+    return best
+
+
+def physics_only(seconds: float, rate_hz: float) -> float:
+    body = QuadPhysics()
+    body.set_state(position=(0.0, 0.0, -10.0))
+    c = body.airframe.hover_command
+    h = 1.0 / rate_hz
+    for _ in range(int(seconds * rate_hz)):
+        body.step(c, c, c, c, 0.0, 0.0, 0.0, h)
+    return seconds
+
+
+def hover(seconds: float, rate_hz: float) -> float:
+    v = Vehicle(rate_hz=rate_hz)
+    v.physics.set_state(position=(0.0, 0.0, -10.0), motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    v.set_setpoint(Setpoint(pos=np.array([0.0, 0.0, -10.0])))
+    for _ in range(int(seconds * 50)):
+        v.step(0.02)
+    return seconds
+
+
+def circle(seconds: float, rate_hz: float) -> float:
+    wind = WindModel(steady_ned=(2.0, -1.0, 0.0), turbulence_intensity=1.0, turbulence_seed=3)
+    v = Vehicle(wind=wind, rate_hz=rate_hz)
+    radius, speed = 20.0, 7.0
+    w = speed / radius
+    v.physics.set_state(position=(radius, 0.0, -10.0), motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    for k in range(int(seconds * 50)):
+        t = 0.02 * k
+        c, s = math.cos(w * t), math.sin(w * t)
+        v.set_setpoint(
+            Setpoint(
+                pos=np.array([radius * c, radius * s, -10.0]),
+                vel=np.array([-speed * s, speed * c, 0.0]),
+                acc=np.array([-speed * w * c, -speed * w * s, 0.0]),
+            )
+        )
+        v.step(0.02)
+    return seconds
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per run")
+    ap.add_argument("--rate-hz", type=float, default=400.0)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    print(f"real-time factor at {args.rate_hz:g} Hz, {args.seconds:g} s simulated, best of {args.repeat}")
+    for name, fn in (
+        ("physics only", physics_only),
+        ("physics+controller hover", hover),
+        ("7 m/s circle, wind", circle),
+    ):
+        rtf = best_rtf(lambda fn=fn: fn(args.seconds, args.rate_hz), args.repeat)
+        print(f"  {name:28s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
+
+
+if __name__ == "__main__":
+    main()
