@@ -357,6 +357,8 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
                 constraints=[{"type": "ineq", "fun": prob.cons, "jac": prob.cons_jac}],
                 options={"maxiter": 300, "ftol": 1e-9},
             )
+            if not np.all(np.isfinite(res.x)):
+                raise PlanningError(f"the optimiser diverged (degree {m}): {res.message}", verification)
             p0 = np.round(prob.points(res.x), spec.decimals)
             curves = [Bezier(p, 0.0, spec.t_f) for p in p0]
             verification = verify(curves, spec.min_separation, spec.max_speed, spec.max_accel, spec.tol)

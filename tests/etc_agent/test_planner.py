@@ -238,6 +238,20 @@ def test_cli_bad_flags_exit_with_usage_error(argv, capsys):
     assert "error" in capsys.readouterr().err
 
 
+def test_cli_base_keeps_the_other_sections(tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_text(
+        "[network]\nlatency_s = 0.02\nseed = 7\n\n"
+        '[[vehicles]]\nid = 2\nmavlink = "tcp:127.0.0.1:5770"\ninitial_offset = [0.0, 1.0, 0.0]\n'
+    )
+    out = tmp_path / "g.toml"
+    assert planner_cli.main(["generate", "--n", "2", "--out", str(out), "--base", str(base)]) == 0
+    sc = load_scenario(out)
+    assert sc.network.latency_s == 0.02 and sc.network.seed == 7
+    assert sc.vehicle(2).mavlink == "tcp:127.0.0.1:5770" and sc.vehicle(1).mavlink is None
+    np.testing.assert_array_equal(sc.vehicle(2).initial_offset, [0.0, 1.0, 0.0])
+
+
 def test_cli_reports_unreadable_files(tmp_path, capsys):
     assert planner_cli.main(["verify", str(tmp_path / "missing.toml")]) == 1
     assert "cannot read" in capsys.readouterr().err
