@@ -119,35 +119,35 @@ def delta_edges(
     return frozenset((i + 1, j + 1) for i in range(n) for j in range(n) if i != j and w[i, j] >= delta - tol)
 
 
-def spanning_tree_bottleneck(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For weight matrices ``W[..., i, j]`` (flow j -> i): the largest ``d`` such that the edges with
-    ``W_ij >= d`` contain a directed spanning tree, and a root (1-based) achieving it.
-
-    Widest paths by Floyd-Warshall in the (max, min) semiring: ``M[i, j]`` = best over paths from j to i of
-    the smallest edge weight on the path (``M_ii = inf``); root r reaches every node through edges
-    ``>= d`` iff ``min_i M[i, r] >= d``, so the answer is ``max_r min_i M[i, r]`` (0 if no tree at all,
-    ``inf`` for a single node).  Vectorised over the leading axes.
-    """
-    m = np.array(weights, dtype=float)
+def widest_paths(weights: np.ndarray) -> np.ndarray:
+    """``M[..., i, j]`` = the best, over directed paths from j to i, of the smallest edge weight on the path
+    (``W[i, j]`` is the weight of j -> i; ``M_ii = inf``): Floyd-Warshall in the (max, min) semiring,
+    ``M_ij <- max(M_ij, min(M_ik, M_kj))``.  Vectorised over the leading axes."""
+    m = np.maximum(np.array(weights, dtype=float), 0.0)
     n = m.shape[-1]
-    m = np.maximum(m, 0.0)
     idx = np.arange(n)
     m[..., idx, idx] = np.inf
     for k in range(n):
         m = np.maximum(m, np.minimum(m[..., :, k, None], m[..., None, k, :]))
-    reach = m.min(axis=-2)  # reach[..., r] = bottleneck from root r to the worst node
+    return m
+
+
+def spanning_tree_bottleneck(weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For weight matrices ``W[..., i, j]`` (flow j -> i): the largest ``d`` such that the edges with
+    ``W_ij >= d`` contain a directed spanning tree, and a root (1-based) achieving it.
+
+    Root r reaches every node through edges ``>= d`` iff ``min_i M[i, r] >= d`` (:func:`widest_paths`), so
+    the answer is ``max_r min_i M[i, r]`` (0 if no spanning tree at all, ``inf`` for a single node).
+    """
+    reach = widest_paths(weights).min(axis=-2)  # reach[..., r]: bottleneck from root r to its worst node
     return reach.max(axis=-1), reach.argmax(axis=-1) + 1
 
 
 def spanning_tree_roots(weights: np.ndarray, delta: float = 0.0, tol: float = DEFAULT_TOL) -> tuple[int, ...]:
-    """Roots (1-based) that reach every node through edges of weight ``> 0`` (delta = 0) or ``>= delta``."""
-    m = np.array(weights, dtype=float)
-    n = m.shape[0]
-    ok = m > 0 if delta <= 0 else m >= delta - tol
-    reach = ok | np.eye(n, dtype=bool)
-    for k in range(n):
-        reach = reach | (reach[:, k, None] & reach[None, k, :])
-    return tuple(int(r) + 1 for r in range(n) if reach[:, r].all())
+    """Roots (1-based) reaching every node through edges of weight ``> 0`` (delta = 0) or ``>= delta``."""
+    reach = widest_paths(weights).min(axis=-2)
+    ok = reach > 0 if delta <= 0 else reach >= delta - tol
+    return tuple(int(r) + 1 for r in np.flatnonzero(ok))
 
 
 def has_spanning_tree(digraph: Digraph) -> bool:
