@@ -433,7 +433,8 @@ def u_bar_practical(a: float, max_in_degree: int, gamma_spread: float, h_max: fl
     ``u_i = a sum_{j in N_i}(gamma_i - gamma_j) - a sum_j e_j - alpha_i`` with ``|gamma_i - gamma_j| <=
     gamma_spread``, ``|e_j| <= h_max = c1 + c2`` and ``|alpha_i| < |e_PF,i| <= rho`` (eq. alpha) gives
     ``|u_i| <= a d_max (gamma_spread + h_max) + rho``.  A simulation's measured ``sup |u_i|`` is sharper
-    still and can be passed to :func:`inter_event_lower_bound` directly."""
+    still and can be passed to :func:`inter_event_lower_bound` directly: from eqs. estimator and dyn1,
+    ``e_i'' = -b e_i' - (gamma_i'' + b (gamma_i' - gd'))``, so ``u_i = -(gamma_i'' + b (gamma_i' - gd'))``."""
     return a * max_in_degree * (gamma_spread + h_max) + rho
 
 
