@@ -397,12 +397,13 @@ PAPER_LENGTH = 150.0
 PAPER_OFFSETS = np.array([[0, 0, 0], [0, 0, 0], [0, 3.0, 0], [0, -4.0, 0], [0, 5.0, 0]])
 
 
-def paper_spec(start_velocity: str = "rest", **overrides) -> PaperMission:
+def paper_spec(start_velocity: str = "cruise", **overrides) -> PaperMission:
     """Five quadrotors from y = 0 to y = 150 m in t_f = 21.10 s, exchanging their (x, z) coordinates.
 
     Start (x, z) points are the vertices of a pentagon (radius 15 m, centre x = 0, z = 30 m, sides
     17.6 m); vehicle k arrives at vertex k + 2 (mod 5), so the paths form a pentagram in x-z and all cross
-    the middle.  The vehicles leave from rest (``start_velocity="rest"``) or at the cruise speed
+    the middle.  The vehicles start at the cruise speed (``start_velocity="cruise"``, the paper) or from
+    rest (``"rest"``); they start at the cruise speed
     150/21.1 m/s along +y (``"cruise"``) and arrive at the cruise speed along +y, with zero acceleration
     at both ends.  Initial offsets: vehicles 3 and 5 ahead of y = 0 (+3 m, +5 m), 4 behind (-4 m).
     """
@@ -456,7 +457,7 @@ def lattice_mission(
     spacing: float = 15.0,
     detour: float = 7.5,
     base_z: float = 20.0,
-    start_velocity: str = "rest",
+    start_velocity: str = "cruise",
 ) -> tuple[list[Bezier], np.ndarray, np.ndarray]:
     """N separated trajectories without optimisation, for scaling studies.  Returns (curves, starts, ends).
 

@@ -45,19 +45,23 @@ Certified by branch and bound on the Bezier hulls (limits: 10 m, {vmax} m/s, {am
 {summary}"""
 
 VELOCITY_NOTES = {
-    "rest": (
-        "the vehicles leave from rest, p_d'(0) = 0.  A real quadrotor starts the\n"
-        "mission hovering at p_d(0) + initial_offset; a trajectory starting at the 7.1 m/s cruise would\n"
-        "demand a velocity step at t = 0 (a lag of several metres while it accelerates, eating into the\n"
-        "10 m separation), whereas from rest it is flyable as is with gamma'(0) = 1: the vehicles follow\n"
-        "p_d at full pace from t = 0, and the offsets still drive alpha_i as soon as p_d' builds up."
-    ),
     "cruise": (
-        "the vehicles start at the cruise velocity (0, 150/21.1, 0) m/s, as the paper's\n"
-        "gamma'(0) = 1 with pre-positioned vehicles implies; the fleet must bring the vehicles up to speed\n"
-        "before t = 0 (a run-up), a hovering vehicle would otherwise lag several metres at first."
+        "the vehicles start at the cruise velocity (0, 150/21.1, 0) m/s.  This is what\n"
+        "the paper implies: with gamma(0) = 0 and gamma'(0) = 1 they fly p_d at full pace from t = 0, and\n"
+        "its statement that alpha_i(e_PF,i(0)) is positive for vehicles 3 and 5 and negative for 4 (offsets\n"
+        "along y) needs p_d'(0) along +y (from rest, alpha_i(0) = 0 for all).  So the vehicles are\n"
+        "pre-positioned at p_d(0) + initial_offset and already cruising at t = 0: a fleet that starts from\n"
+        "hover flies a run-up first (a hovering vehicle handed a 7.1 m/s setpoint at t = 0 lags several\n"
+        "metres), or uses `etc-plan paper --start-velocity rest`, flyable from hover but with alpha_i(0) = 0."
+    ),
+    "rest": (
+        "the vehicles leave from rest, p_d'(0) = 0, so that a quadrotor hovering at\n"
+        "p_d(0) + initial_offset can follow from t = 0 without a velocity step; unlike the paper,\n"
+        "alpha_i(0) = 0 for all vehicles, and the offsets act on alpha_i only as p_d' builds up."
     ),
 }
+
+START_HELP = "boundary velocity at t = 0: the cruise velocity along +y (default, the paper) or rest"
 
 
 def _load_base(path: str | None) -> dict | None:
@@ -112,7 +116,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     doc = with_trajectories(
         _merge(_load_base(args.base), paper_document()), result.curves, mission.initial_offsets
     )
-    flags = "" if args.start_velocity == "rest" else f" --start-velocity {args.start_velocity}"
+    flags = "" if args.start_velocity == "cruise" else f" --start-velocity {args.start_velocity}"
     header = PAPER_HEADER.format(
         out=args.out,
         flags=flags,
@@ -174,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     pp = sub.add_parser("paper", help="the paper's five-vehicle mission (Section V)")
     pp.add_argument("--out", required=True, help="scenario file to write")
-    pp.add_argument("--start-velocity", choices=("rest", "cruise"), default="rest")
+    pp.add_argument("--start-velocity", choices=("cruise", "rest"), default="cruise", help=START_HELP)
     pp.add_argument("--degree", type=_positive(int, 6), default=10, help="Bezier degree (>= 6, default 10)")
     pp.add_argument("--base", help="keep the other sections of this scenario file")
     limits(pp)
@@ -187,7 +191,7 @@ def build_parser() -> argparse.ArgumentParser:
     gp.add_argument("--length", type=_positive(float), default=150.0, help="along-track distance m")
     gp.add_argument("--spacing", type=_positive(float), default=15.0, help="lattice spacing m (default 15)")
     gp.add_argument("--min-separation", type=_positive(float), default=10.0, help="m (default 10)")
-    gp.add_argument("--start-velocity", choices=("rest", "cruise"), default="rest")
+    gp.add_argument("--start-velocity", choices=("cruise", "rest"), default="cruise", help=START_HELP)
     gp.add_argument("--optimise", action="store_true", help="polish with the SLSQP planner (small N)")
     gp.add_argument("--base", help="keep the other sections of this scenario file")
     limits(gp)

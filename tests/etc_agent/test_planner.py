@@ -18,6 +18,7 @@ from etc_agent.planner import (
     exchange_groups,
     generate,
     paper_document,
+    paper_spec,
     plan,
     ring_digraphs,
     verify,
@@ -72,10 +73,12 @@ def test_paper_trajectories_go_from_y0_to_y150_together_exchanging_xz(paper):
     assert sorted(map(xz, starts)) == sorted(map(xz, ends))
     assert all(xz(s) != xz(e) for s, e in zip(starts, ends, strict=True))
     assert starts[:, 2].min() >= 15.0 and starts[:, 2].max() <= 50.0
-    # arrival plane y = 150: the final velocity points along +y
+    # pre-positioned vehicles cruising along +y at t = 0 (the paper's alpha_i(e_PF,i(0)) signs need
+    # p_d'(0) along +y); arrival plane y = 150: the final velocity points along +y
     for c in curves:
-        v = c.derivative(1)(sc.t_f)
-        np.testing.assert_allclose(v, [0.0, 150.0 / 21.1, 0.0], atol=1e-3)
+        for t in (0.0, sc.t_f):
+            np.testing.assert_allclose(c.derivative(1)(t), [0.0, 150.0 / 21.1, 0.0], atol=1e-3)
+            np.testing.assert_allclose(c.derivative(2)(t), [0.0, 0.0, 0.0], atol=1e-3)
 
 
 def test_paper_initial_offsets_and_initial_separation(paper):
@@ -107,6 +110,13 @@ def test_committed_paper_file_is_what_etc_plan_paper_writes(regenerated):
         np.testing.assert_allclose(a.control_points, b.control_points, atol=1e-3)
         np.testing.assert_array_equal(a.initial_offset, b.initial_offset)
     assert planner_cli.main(["verify", str(regenerated)]) == 0
+
+
+def test_paper_variant_from_rest_is_verified():
+    result = plan(paper_spec("rest").spec)
+    assert result.verification.ok and result.verification.min_separation.lower >= 10.0
+    for c in result.curves:
+        np.testing.assert_allclose(c.derivative(1)(0.0), 0.0, atol=1e-3)
 
 
 # -- the planner on small problems -----------------------------------------------------------------------
