@@ -102,6 +102,8 @@ def test_derivative_of_known_curve():
     np.testing.assert_allclose(c.derivative()(1.5), [3.0])
     np.testing.assert_allclose(c.derivative(2)(0.3), [2.0])
     np.testing.assert_allclose(c.derivative(3)(0.3), [0.0])
+    np.testing.assert_allclose((c + c.elevate(2))(1.5), [4.5])
+    np.testing.assert_allclose((c - Bezier(np.array([[1.0]]), 0.0, 2.0))(1.5), [1.25])
 
 
 @settings(max_examples=60, deadline=None)
