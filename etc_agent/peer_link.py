@@ -70,7 +70,10 @@ class PeerLink:
         try:
             s = self._session = open_session(self.settings)
             self._tx = s.declare_publisher(
-                self.keys.tx(self.my_id), express=True, priority=zenoh.Priority.REAL_TIME
+                self.keys.tx(self.my_id),
+                express=True,
+                priority=zenoh.Priority.REAL_TIME,
+                congestion_control=zenoh.CongestionControl.BLOCK,
             )
             self._ready = s.declare_publisher(self.keys.ready(self.my_id))
             self._entities.append(s.declare_subscriber(self.keys.rx(self.my_id), self._on_rx))

@@ -83,7 +83,10 @@ class Gate:
             s = self._session = open_session(self.settings)
             for i in self.scenario.ids:
                 self._pubs[i] = s.declare_publisher(
-                    self.keys.rx(i), express=True, priority=zenoh.Priority.REAL_TIME
+                    self.keys.rx(i),
+                    express=True,
+                    priority=zenoh.Priority.REAL_TIME,
+                    congestion_control=zenoh.CongestionControl.BLOCK,
                 )
             self._entities.append(s.declare_subscriber(self.keys.mission, self._on_mission))
             self._entities.append(s.declare_subscriber(self.keys.tx("*"), self._on_tx))

@@ -50,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, EndpointError) as exc:
         print(f"etc-gate: {exc}", file=sys.stderr)
         return 2
+    # The log writer shares the GIL with the forwarding callback: hand the GIL over after 0.2 ms instead
+    # of Python's default 5 ms, so a flush of the event log cannot hold a delivery back for long.
+    sys.setswitchinterval(2e-4)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -1,0 +1,160 @@
+"""Gate delivery latency against a bare zenoh hop, on loopback, at a fixed send rate.
+
+    .venv/bin/python bench/gate_latency.py [--rate 1000] [--count 3000]
+
+Starts ``etc-gate`` as a process (a zenoh router).  Two client sessions in this process play agents 1 and
+2.  *Bare hop*: client 1 puts on ``etc/<fleet>/bare``, client 2 subscribes to it: the router forwards
+natively.  *Gate*: client 1 puts on ``tx/1``, the gate's Python callback applies the rules and publishes on
+``rx/2``.  Latency is put -> receive callback, both on this process's ``perf_counter``.  Prints p50, p90,
+p99 and max per path side by side and the gate's added p50.  A command that prints figures, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from network.fleet_monitor import FleetMonitor
+from network.mission import MissionAnnouncement
+from network.packet import Packet, Sample, decode, encode
+from network.zenoh_config import ZenohSettings, free_tcp_port, open_session
+
+#: The agents' and the gate's publisher settings (network.gate, etc_agent.peer_link).
+QOS = {
+    "express": True,
+    "priority": zenoh.Priority.REAL_TIME,
+    "congestion_control": zenoh.CongestionControl.BLOCK,
+}
+
+SCENARIO = """
+format = 1
+[mission]
+name = "bench"
+fleet = "{fleet}"
+t_f = 100000.0
+[topology]
+kind = "periodic"
+slot_s = 1.0
+digraphs = [[[2, 1]]]
+[[vehicles]]
+id = 1
+control_points = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
+[[vehicles]]
+id = 2
+control_points = [[0.0, 1.0, 0.0], [1.0, 1.0, 0.0]]
+"""
+
+
+def measure(tx, rx_session, rx_key: str, count: int, rate: float, clock) -> np.ndarray:
+    sent: dict[int, float] = {}
+    got: dict[int, float] = {}
+    done = threading.Event()
+
+    def on_rx(sample):
+        t = time.perf_counter()
+        seq = decode(sample.payload.to_bytes()).sample.seq
+        got[seq] = t
+        if len(got) >= count:
+            done.set()
+
+    sub = rx_session.declare_subscriber(rx_key, on_rx)
+    time.sleep(0.3)
+    period = 1.0 / rate
+    t0 = time.perf_counter()
+    base = int(clock.now() * 1000) + 1  # seq increasing across runs: the gate rejects replays
+    for k in range(count):
+        target = t0 + k * period
+        delay = target - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        t = clock.now()
+        data = encode(Packet(Sample(1, base + k, t, 1.0, 1.0), t))
+        sent[base + k] = time.perf_counter()
+        tx.put(data)
+    done.wait(5.0)
+    sub.undeclare()
+    lat = [got[s] - sent[s] for s in sent if s in got]
+    if len(lat) < count:
+        print(f"  ({count - len(lat)} of {count} not received)")
+    return np.array(lat) * 1e6
+
+
+def core_cost_us(n: int = 20000) -> float:
+    """Mean cost of GateCore.on_packet + due per packet (the rules alone, no zenoh)."""
+    from network.gate_rules import GateCore
+    from network.scenario import NetworkSpec
+    from network.schedule import Digraph, PeriodicSchedule
+
+    core = GateCore(PeriodicSchedule(2, 1.0, (Digraph.of(2, [(2, 1)]),)), NetworkSpec(), 1e5, (1, 2))
+    data = [encode(Packet(Sample(1, k + 1, k * 1e-3, 1.0, 1.0), k * 1e-3)) for k in range(n)]
+    t0 = time.perf_counter()
+    for k, d in enumerate(data):
+        core.on_packet(1, d, k * 1e-3)
+        core.due(k * 1e-3)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--count", type=int, default=2000, help="packets per round and path")
+    ap.add_argument("--rounds", type=int, default=2)
+    args = ap.parse_args()
+    port = free_tcp_port()
+    fleet = f"bench{port}"
+    ep = f"tcp/127.0.0.1:{port}"
+    with tempfile.TemporaryDirectory() as tmp:
+        scen = Path(tmp) / "bench.toml"
+        scen.write_text(SCENARIO.format(fleet=fleet))
+        cmd = [sys.executable, "-m", "network.gate_cli", "--scenario", str(scen), "--listen", ep]
+        status = Path(tmp) / "status.json"
+        cmd += ["--log", tmp, "--status", str(status)]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        try:
+            assert proc.stdout is not None
+            line = proc.stdout.readline().strip()
+            if line != f"READY {ep}":
+                print(f"gate did not start: {line!r}")
+                return 1
+            client = ZenohSettings("client", connect=(ep,))
+            with open_session(client) as a1, open_session(client) as a2, FleetMonitor(fleet, client) as mon:
+                m = MissionAnnouncement(fleet, time.time(), 1.0, 100000.0)
+                mon.announce(m)
+                time.sleep(0.5)
+                clock = m.clock()
+                bare_pub = a1.declare_publisher(f"etc/{fleet}/bare", **QOS)
+                gate_pub = a1.declare_publisher(f"etc/{fleet}/tx/1", **QOS)
+                bare, gated = [], []
+                for _ in range(args.rounds):  # alternate, so a load change on the machine hits both
+                    bare.append(measure(bare_pub, a2, f"etc/{fleet}/bare", args.count, args.rate, clock))
+                    gated.append(measure(gate_pub, a2, f"etc/{fleet}/rx/2", args.count, args.rate, clock))
+                bare, gated = np.concatenate(bare), np.concatenate(gated)
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+        counters = json.loads(status.read_text())["counters"] if status.exists() else {}
+    print(
+        f"loopback, {args.rounds} x {args.count} packets per path at {args.rate:.0f} Hz, "
+        "latency put -> receive (us)"
+    )
+    print(f"{'':>10} {'bare hop':>10} {'gate':>10}")
+    for name, q in (("p50", 50), ("p90", 90), ("p99", 99), ("max", 100)):
+        print(f"{name:>10} {np.percentile(bare, q):10.1f} {np.percentile(gated, q):10.1f}")
+    print(f"{'n':>10} {len(bare):10d} {len(gated):10d}")
+    print(f"gate counters: {counters}")
+    print(f"GateCore rules alone (on_packet + due, in this process): {core_cost_us():.1f} us per packet")
+    print(f"gate added latency p50: {np.percentile(gated, 50) - np.percentile(bare, 50):.1f} us")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
