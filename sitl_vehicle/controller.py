@@ -6,7 +6,8 @@ The velocity-only mode (no position) tracks ``v_r`` directly.
 * Reference: the held setpoint is propagated kinematically from the moment it was set, as ArduCopter's
   guided mode does with a position+velocity+acceleration target (``p_r = p + v s + a s^2 / 2``,
   ``v_r = v + a s``, ``s`` = time since the setpoint), so a 50 Hz stream gives a smooth reference.
-* Position P:       ``v_c = v_r + Kp (p_r - p)``, horizontal speed and vertical up/down limits.
+* Position P:       ``v_c = v_r + Kp (p_r - p)`` near the reference, ArduPilot's square-root law far from it
+  (braking at half the acceleration limit), horizontal speed and vertical up/down limits.
 * Velocity PI:      ``a_c = a_r + Kv (v_c - v) + I + D(v_c)/m``, ``I' = Ki (v_c - v)``, ``D`` the airframe's
   drag model (a feed-forward of the still-air drag at the commanded velocity); the integrator is clamped
   and frozen while the output saturates (anti-windup); ``|a_c|`` limited horizontally and vertically.
@@ -74,6 +75,15 @@ class ControllerLimits:
 
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
+
+
+def _sqrt_gain(d: float, kp: float, accel: float) -> float:
+    """Gain of ArduPilot's square-root controller at error ``d``: ``kp`` within ``d_lin = accel / kp^2``,
+    else ``sqrt(2 accel (d - d_lin / 2)) / d``: a far target is approached braking at ``accel``."""
+    d_lin = accel / (kp * kp)
+    if d <= d_lin:
+        return kp
+    return math.sqrt(2.0 * accel * (d - 0.5 * d_lin)) / d
 
 
 def wrap_pi(a: float) -> float:
@@ -162,10 +172,13 @@ class FlightController:
         if self.has_pos:
             h = 0.5 * s * s
             px0, py0, pz0 = self.t_pos
-            kp = g.pos_p_xy
-            vcx = vx_r + kp * (px0 + vx0 * s + ax_r * h - b.px)
-            vcy = vy_r + kp * (py0 + vy0 * s + ay_r * h - b.py)
-            vcz = vz_r + g.pos_p_z * (pz0 + vz0 * s + az_r * h - b.pz)
+            epx = px0 + vx0 * s + ax_r * h - b.px
+            epy = py0 + vy0 * s + ay_r * h - b.py
+            k = _sqrt_gain(math.sqrt(epx * epx + epy * epy), g.pos_p_xy, 0.5 * lim.max_accel_xy)
+            vcx = vx_r + k * epx
+            vcy = vy_r + k * epy
+            epz = pz0 + vz0 * s + az_r * h - b.pz
+            vcz = vz_r + _sqrt_gain(abs(epz), g.pos_p_z, 0.5 * lim.max_accel_z) * epz
         else:
             vcx, vcy, vcz = vx_r, vy_r, vz_r
         sp = math.sqrt(vcx * vcx + vcy * vcy)

@@ -231,7 +231,8 @@ class QuadPhysics:
         if self.landed or self.pz >= 0.0:
             if az >= 0.0 and (self.landed or vz >= 0.0):  # pressed onto the ground: friction holds it
                 if not self.landed:
-                    self.touchdown_speed = math.sqrt(vx * vx + vy * vy + vz * vz)
+                    if vz > 0.0:  # not already recorded by the contact below
+                        self.touchdown_speed = math.sqrt(vx * vx + vy * vy + vz * vz)
                     self.landed = True
                     self._level()
                 self.pz = 0.0
@@ -250,7 +251,7 @@ class QuadPhysics:
         if pz > 0.0:  # touching the ground while the thrust still lifts (or the first contact)
             pz = 0.0
             if nvz > 0.0:
-                self.touchdown_speed = nvz
+                self.touchdown_speed = math.sqrt(nvx * nvx + nvy * nvy + nvz * nvz)
                 nvz = 0.0
         self.pz = pz
         self.vx, self.vy, self.vz = nvx, nvy, nvz
