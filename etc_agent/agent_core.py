@@ -10,7 +10,8 @@ The agent process (MAVLink + zenoh) and the in-process fleet both drive this sam
 
 Setpoint along the desired trajectory at virtual time gamma (chain rule):
 ``p = pd(gamma)``, ``v = pd'(gamma) gamma'``, ``a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''``;
-after arrival (gamma = t_f) it holds the final point.
+after arrival (gamma = t_f) it holds the final point.  Before mission time 0 the agent flies the run-up
+(:mod:`etc_agent.runup`) that brings it to its initial position at the trajectory's initial velocity.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from etc_agent.bezier import Bezier
 from etc_agent.coordinator import Coordinator, CoordinatorConfig, Measurement
 from etc_agent.estimator import EstimatorModel, Pace
 from etc_agent.law import Gains
+from etc_agent.runup import RunUp
 from etc_agent.trigger import Trigger, parse_comm
 from network.packet import Packet, Sample, SampleFilter, encode
 from network.scenario import Scenario
@@ -65,7 +67,14 @@ def coordinator_config(scenario: Scenario, vid: int, trigger: Trigger) -> Coordi
 class AgentCore:
     """Coordination, validation and setpoints of vehicle ``vid`` in ``scenario``."""
 
-    def __init__(self, scenario: Scenario, vid: int, comm: str = "etc", max_future_s: float = 0.5):
+    def __init__(
+        self,
+        scenario: Scenario,
+        vid: int,
+        comm: str = "etc",
+        max_future_s: float = 0.5,
+        runup_accel: float = 2.0,
+    ):
         self.scenario = scenario
         self.vid = vid
         self.path = desired_path(scenario, vid)
@@ -79,7 +88,13 @@ class AgentCore:
             scenario.ids,
         )
         self.in_candidates = self._in_candidates()
-        self.filter = SampleFilter(t_f=scenario.t_f, max_future_s=max_future_s)
+        co = scenario.coordination
+        self.runup = RunUp(
+            self.path(0.0) + scenario.vehicle(vid).initial_offset,
+            self.vel_path(co.gamma0) * co.gamma_dot0,
+            runup_accel,
+        )
+        self.filter = SampleFilter(t_f=scenario.t_f, max_future_s=max_future_s, receiver=vid)
         self.counters: Counter = Counter()
 
     def _in_candidates(self) -> frozenset[int]:
@@ -90,10 +105,13 @@ class AgentCore:
         return frozenset(found)
 
     def on_packet(self, data: bytes, now: float) -> Sample | None:
-        """Validate a packet that arrived on rx/<vid>; a new sample of an in-neighbour is used."""
+        """Validate raw bytes that arrived on rx/<vid> (mission time ``now``) and use them."""
         pkt = self.filter.accept(data, None, now)
-        if pkt is None:
-            return None
+        return None if pkt is None else self.use(pkt)
+
+    def use(self, pkt: Packet) -> Sample | None:
+        """Use a packet that passed ``self.filter``: a new sample of an in-neighbour reaches the
+        coordinator; a sender that is never an in-neighbour of this vehicle is rejected."""
         s = pkt.sample
         if s.sender not in self.in_candidates:
             self.filter.counts["rejected"] += 1
@@ -104,7 +122,10 @@ class AgentCore:
         return s
 
     def step(self, now: float, position: np.ndarray, velocity: np.ndarray) -> TickOutput:
-        """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at ``now``."""
+        """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at ``now``
+        (before mission time 0: the run-up, no coordination)."""
+        if now < 0.0:
+            return TickOutput(SetpointENU(*self.runup.setpoint(now)))
         res = self.coord.advance(now, Measurement(now, tuple(position), tuple(velocity)))
         out = TickOutput(self.setpoint(), samples=res.samples)
         for tx in res.transmissions:

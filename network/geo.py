@@ -56,3 +56,33 @@ def enu_to_geodetic(enu: np.ndarray, origin: Origin) -> tuple[float, float, floa
     lat = math.asin(cos_c * math.sin(lat0) + x * sin_c * math.cos(lat0) / c)
     lon = lon0 + math.atan2(y * sin_c, c * math.cos(lat0) * cos_c - x * math.sin(lat0) * sin_c)
     return math.degrees(lat), math.degrees(lon), origin[2] + up
+
+
+class LocalFrame:
+    """A vehicle's local NED frame placed in the scenario's common ENU frame.
+
+    ``origin_enu`` is where the vehicle's local origin (its EKF origin / home, as reported by
+    GPS_GLOBAL_ORIGIN or HOME_POSITION) lies in the common frame; positions convert with that offset,
+    velocities and accelerations only swap axes.
+    """
+
+    def __init__(self, origin_enu: np.ndarray) -> None:
+        self.origin_enu = np.asarray(origin_enu, dtype=float)
+
+    @staticmethod
+    def from_geodetic(lat: float, lon: float, alt: float, scenario_origin: Origin) -> LocalFrame:
+        return LocalFrame(geodetic_to_enu(lat, lon, alt, scenario_origin))
+
+    def position_to_enu(self, ned: np.ndarray) -> np.ndarray:
+        return self.origin_enu + ned_to_enu(ned)
+
+    def position_to_ned(self, enu: np.ndarray) -> np.ndarray:
+        return enu_to_ned(np.asarray(enu, dtype=float) - self.origin_enu)
+
+    @staticmethod
+    def vector_to_enu(ned: np.ndarray) -> np.ndarray:
+        return ned_to_enu(ned)
+
+    @staticmethod
+    def vector_to_ned(enu: np.ndarray) -> np.ndarray:
+        return enu_to_ned(enu)

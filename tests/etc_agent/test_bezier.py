@@ -150,8 +150,10 @@ def test_certified_min_distance_encloses_the_true_minimum(pair):
     lower, upper, t_at = certified_min_distance(a, b, tol)
     ts = np.linspace(a.t0, a.t1, 20001)
     dense = np.linalg.norm(a(ts) - b(ts), axis=1).min()
+    # the sampled minimum exceeds the true one by at most half a grid step times the relative speed
+    grid_err = 0.5 * (ts[1] - ts[0]) * (a - b).speed_bound()
     assert lower <= dense + 1e-9
-    assert dense <= upper + 1e-6
+    assert dense <= upper + grid_err + 1e-9
     assert 0.0 <= upper - lower <= tol
     assert a.t0 <= t_at <= a.t1
     assert np.linalg.norm(a(t_at) - b(t_at)) == pytest.approx(upper, abs=1e-9)

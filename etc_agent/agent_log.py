@@ -1,0 +1,83 @@
+"""The agent's log: JSON lines, one record per tick, sample, packet and notable event.
+
+Flushed to the OS at least every ``flush_s`` wall seconds (and at close), so a killed agent loses at
+most that last fraction of a second.  Records (``k`` is the kind):
+
+* ``{"k": "tick", "t", "g", "gd", "gdd", "alpha", "pos": [e, n, u], "epf": [...], "est": {j: ghat}}``
+* ``{"k": "sample", "t_k", "g", "gd", "seq"}`` (an event, or a periodic sample)
+* ``{"k": "tx", "t", "seq", "dest", "kind"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
+* ``{"k": "info", "t", "msg", ...}`` for the flight sequence, ``{"k": "end", ...}`` with counters.
+
+:func:`read_trace` rebuilds the :class:`etc_agent.summary.Trace` from a log (a truncated last line, as
+left by a kill, is skipped).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import IO, Any
+
+from etc_agent.summary import Trace
+
+
+class AgentLog:
+    def __init__(self, path: str | Path, flush_s: float = 0.1) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f: IO[str] | None = self.path.open("a", encoding="utf-8", buffering=1 << 16)
+        self.flush_s = flush_s
+        self._last_flush = time.monotonic()
+
+    def write(self, kind: str, **fields: Any) -> None:
+        if self._f is None:
+            return
+        fields["k"] = kind
+        self._f.write(json.dumps(fields, separators=(",", ":"), allow_nan=False, default=float) + "\n")
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_s:
+            self._f.flush()
+            self._last_flush = now
+
+    def flush(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+            self._f.close()
+            self._f = None
+
+    def __enter__(self) -> AgentLog:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_records(path: str | Path) -> list[dict]:
+    out = []
+    with Path(path).open(encoding="utf-8") as f:
+        for line in f:
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue  # a line cut short by a kill
+    return out
+
+
+def read_trace(path: str | Path, vid: int) -> Trace:
+    tr = Trace(vid)
+    for r in read_records(path):
+        k = r.get("k")
+        if k == "tick" and r["t"] >= 0.0:
+            tr.add(r["t"], r["g"], r["gd"], r["pos"], r["epf"])
+        elif k == "sample":
+            tr.sample_times.append(r["t_k"])
+        elif k == "tx":
+            tr.transmissions += 1
+        elif k == "end":
+            tr.rejected = int(r.get("rejected", 0))
+    return tr
