@@ -117,14 +117,17 @@ class EstimatorModel:
         t0 = s.t_k
         z = s.gamma - pace.reference(t0)
         w = s.gamma_dot - pace.value(t0)
+        c = pace.value(t0)  # the pace of the piece being integrated
         for tb in (*pace.breaks_between(t0, t), t):
             m00, m01, m10, m11 = _expm2(self.b, self.k, tb - t0)
             z, w = m00 * z + m01 * w, m10 * z + m11 * w
             if tb < t:  # a pace change: w is relative to the new pace
-                w += pace.value(t0) - pace.value(tb)
+                c_new = pace.value(tb)
+                w += c - c_new
+                c = c_new
             t0 = tb
         g = z + pace.reference(t)
-        gd = w + pace.value(t)
+        gd = w + c
         if g >= self.t_f:
             return self.t_f, 0.0
         return g, gd

@@ -3,7 +3,7 @@
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -22,6 +22,7 @@ paces = st.sampled_from([((0.0, 1.0),), ((0.0, 1.0), (3.0, 0.8)), ((0.0, 1.2), (
     gd=st.floats(0.0, 2.0),
     span=st.floats(0.01, 6.0),
 )
+@example(pace=((0.0, 1.0), (3.0, 0.8)), k=0.0, t_k=1.5, g=0.0, gd=0.0, span=1.5)  # ends on a pace change
 def test_closed_form_equals_numerical_integration(pace, k, t_k, g, gd, span):
     m = EstimatorModel(4.82, Pace.of(pace), t_f=1e6, k=k)
 
