@@ -1,0 +1,111 @@
+"""Shared helpers for the SITL loopback tests: start a real ``sitl-vehicle`` process, talk pymavlink to it.
+
+Imported explicitly by the test modules (not a pytest conftest).  Every process is killed by pid in a
+``finally``, whatever the test does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+SITL = [sys.executable, "-m", "sitl_vehicle.cli"]
+
+
+@dataclass
+class SitlProcess:
+    proc: subprocess.Popen
+    port: int
+    args: list[str]
+
+    def exit_summary(self, timeout: float = 10.0) -> str:
+        """SIGTERM the process and return its stdout (the EXIT line)."""
+        self.proc.send_signal(signal.SIGTERM)
+        out, _ = self.proc.communicate(timeout=timeout)
+        return out
+
+
+@contextlib.contextmanager
+def sitl_process(*extra: str, tmp: Path | None = None) -> Iterator[SitlProcess]:
+    """Start ``sitl-vehicle --port 0 ...extra``, wait for READY, yield; kill by pid at the end."""
+    args = [*SITL, "--port", "0", *extra]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline().strip() if proc.stdout else ""
+        if not line.startswith("READY tcp:127.0.0.1:"):
+            err = proc.stderr.read() if proc.stderr else ""
+            raise RuntimeError(f"sitl-vehicle did not start: {line!r} {err}")
+        yield SitlProcess(proc, int(line.rsplit(":", 1)[1]), args)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        with contextlib.suppress(Exception):
+            proc.communicate(timeout=5)
+
+
+def connect(port: int, timeout: float = 10.0) -> mavutil.mavfile:
+    """A pymavlink GCS (sysid 255) connected over TCP, after the vehicle's first heartbeat."""
+    m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255, source_component=190)
+    if m.wait_heartbeat(timeout=timeout) is None:
+        raise TimeoutError("no heartbeat")
+    return m
+
+
+def command(m: mavutil.mavfile, cmd: int, *params: float, timeout: float = 3.0) -> int:
+    """COMMAND_LONG and the result of its COMMAND_ACK."""
+    p = list(params) + [0.0] * (7 - len(params))
+    m.mav.command_long_send(m.target_system, 1, cmd, 0, *p)
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=max(deadline - time.time(), 0.01))
+        if ack is not None and ack.command == cmd:
+            return ack.result
+    raise TimeoutError(f"no COMMAND_ACK for {cmd}")
+
+
+def retry_command(
+    m: mavutil.mavfile, cmd: int, *params: float, attempts: int = 100, pause: float = 0.1
+) -> int:
+    """Repeat a command until it is accepted (as clients do while the EKF is not ready)."""
+    result = -1
+    for _ in range(attempts):
+        result = command(m, cmd, *params)
+        if result == 0:
+            return 0
+        time.sleep(pause)
+    return result
+
+
+def set_interval(m: mavutil.mavfile, msg_id: int, hz: float) -> int:
+    return command(m, 511, msg_id, 1e6 / hz)
+
+
+def latest(m: mavutil.mavfile, msg_type: str, timeout: float = 2.0):
+    """Drain the input and return the newest message of ``msg_type`` (waiting for one if needed)."""
+    msg = None
+    while True:
+        nxt = m.recv_match(type=msg_type, blocking=False)
+        if nxt is None:
+            break
+        msg = nxt
+    return msg if msg is not None else m.recv_match(type=msg_type, blocking=True, timeout=timeout)
+
+
+def wait_for(m: mavutil.mavfile, predicate, msg_type: str, timeout: float):
+    """First ``msg_type`` message satisfying ``predicate`` within ``timeout`` wall seconds, else None."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        msg = m.recv_match(type=msg_type, blocking=True, timeout=max(deadline - time.time(), 0.01))
+        if msg is not None and predicate(msg):
+            return msg
+    return None
