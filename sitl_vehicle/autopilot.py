@@ -69,6 +69,11 @@ TAKEOFF_DONE_M = 0.1  # takeoff is complete when the vehicle is this close below
 GROUND_SINK_M = 0.3  # landing setpoints go this far below the ground, so touch-down is firm
 
 
+def _as_int(x: float) -> int | None:
+    """A command parameter as an integer (None for NaN/inf: MAVSDK fills unused params with NaN)."""
+    return int(round(x)) if math.isfinite(x) else None
+
+
 class TargetOutcome(enum.Enum):
     """What became of a SET_POSITION_TARGET_LOCAL_NED."""
 
@@ -214,8 +219,8 @@ class Autopilot:
         """
         self._advance(t, s)
         if cmd == CMD_COMPONENT_ARM_DISARM:
-            force = int(round(p[1])) == FORCE_ARM_MAGIC
-            return self.arm(t, s, force) if round(p[0]) == 1 else self.disarm(t, s, force)
+            force = _as_int(p[1]) == FORCE_ARM_MAGIC
+            return self.arm(t, s, force) if _as_int(p[0]) == 1 else self.disarm(t, s, force)
         if cmd == CMD_DO_SET_MODE:
             mode, custom = self.personality.decode_do_set_mode(p[0], p[1], p[2])
             return self.set_mode(t, mode, custom, s)

@@ -193,7 +193,12 @@ class MavlinkNode:
             self.send(reply)
             return
         else:
-            result = self.autopilot.command(t, int(cmd), p, state)
+            try:
+                result = self.autopilot.command(t, int(cmd), p, state)
+            except Exception as exc:  # answer FAILED rather than leave the client waiting
+                self.count("handler_errors")
+                print(f"sitl-vehicle: error in command {cmd}: {exc!r}", file=sys.stderr)
+                result = FAILED
             if result == UNSUPPORTED:
                 self.count("unsupported_commands")
         self._ack(msg, cmd, result)
