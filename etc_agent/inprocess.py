@@ -23,8 +23,12 @@ import numpy as np
 from etc_agent.agent_core import AgentCore, SetpointENU
 from etc_agent.summary import Trace, summarize
 from network.gate_rules import GateCore
+from network.geo import LocalFrame
 from network.packet import Sample
 from network.scenario import Scenario
+from sitl_vehicle.vehicle import Setpoint as VSetpoint
+from sitl_vehicle.vehicle import Vehicle
+from sitl_vehicle.wind import WindModel
 
 
 class VehicleModel(Protocol):
@@ -90,18 +94,23 @@ def run_inprocess(
     margin_s: float = 1.0,
     on_tick: Callable[[float, dict[int, AgentCore]], None] | None = None,
     keep_samples: bool = False,
+    t_start: float = 0.0,
+    agents: dict[int, AgentCore] | None = None,
 ) -> FleetRun:
-    """Fly ``scenario`` with the given vehicle models until ``t_end`` (default t_f + margin);
-    ``keep_samples`` keeps every sample taken (with its first own plan sample) in ``FleetRun.samples``."""
-    agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
+    """Fly ``scenario`` with the given vehicle models from ``t_start`` (negative: fly the run-up first)
+    until ``t_end`` (default t_f + margin); ``keep_samples`` keeps every sample taken (with the plan's
+    initial sample first) in ``FleetRun.samples``.  Traces are recorded from mission time 0."""
+    if agents is None:
+        agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
     gate = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
     traces = {vid: Trace(vid) for vid in agents}
     samples = {vid: [a.coord.own] for vid, a in agents.items()} if keep_samples else {}
     t_stop = scenario.t_f + margin_s if t_end is None else t_end
+    k0 = int(round(t_start / dt))
     for vid, a in agents.items():
-        vehicles[vid].command(a.setpoint(), 0.0)
+        vehicles[vid].command(a.step(k0 * dt, *vehicles[vid].state()).setpoint, k0 * dt)
     steps = int(round(t_stop / dt))
-    for k in range(1, steps + 1):
+    for k in range(k0 + 1, steps + 1):
         t = k * dt
         for veh in vehicles.values():
             veh.advance(t)
@@ -113,6 +122,8 @@ def run_inprocess(
             vehicles[vid].command(out.setpoint, t)
             for data in out.packets:
                 gate.on_packet(vid, data, t)
+            if t < 0.0:
+                continue
             tr = traces[vid]
             tr.sample_times.extend(s.t_k for s in out.samples)
             if keep_samples:
@@ -141,3 +152,51 @@ def prescribed_vehicles(scenario: Scenario, tau: float = 2.0) -> dict[int, Vehic
     return {
         v.id: PrescribedErrorVehicle(np.array(v.initial_offset, dtype=float), tau) for v in scenario.vehicles
     }
+
+
+class SitlVehicleModel:
+    """The bundled SITL's vehicle core (6-DOF physics + cascaded controller, ``sitl_vehicle.Vehicle``)
+    flying in guided mode from a hover at ``start_enu``; its local NED origin is ``home_enu``."""
+
+    def __init__(self, home_enu: np.ndarray, start_enu: np.ndarray, wind=None, t0: float = 0.0) -> None:
+
+        self.frame = LocalFrame(np.asarray(home_enu, dtype=float))
+        self.v = Vehicle(wind=wind)
+        self.v.wind_time_offset = t0
+        a = self.v.airframe
+        self.v.physics.set_state(
+            position=self.frame.position_to_ned(start_enu), motors=(a.hover_command,) * 4
+        )
+        self.v.set_motors_armed(True)
+        self.v.set_setpoint(VSetpoint(pos=self.frame.position_to_ned(start_enu), vel=np.zeros(3)))
+        self.t = t0
+
+    def advance(self, t: float) -> None:
+        if t > self.t:
+            self.v.step(t - self.t)
+            self.t = t
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.frame.position_to_enu(self.v.position_ned), self.frame.vector_to_enu(self.v.velocity_ned)
+
+    def command(self, sp: SetpointENU, t: float) -> None:
+        f = self.frame
+        self.v.set_setpoint(
+            VSetpoint(pos=f.position_to_ned(sp.pos), vel=f.vector_to_ned(sp.vel), acc=f.vector_to_ned(sp.acc))
+        )
+
+
+def sitl_vehicles(scenario: Scenario, agents: dict[int, AgentCore], t0: float) -> dict[int, VehicleModel]:
+    """SITL vehicle cores hovering at each agent's ready point at mission time ``t0``, with the
+    scenario's wind; home (local origin) on the ground below the vehicle's initial position."""
+
+    out: dict[int, VehicleModel] = {}
+    for vid, a in agents.items():
+        p0 = a.runup.p0
+        out[vid] = SitlVehicleModel(
+            np.array([p0[0], p0[1], 0.0]),
+            a.runup.ready_point,
+            WindModel.from_spec(scenario.wind_for(vid)),
+            t0,
+        )
+    return out

@@ -84,7 +84,7 @@ def summarize(
         "max_gamma_spread_after_5s": after(spread, 5.0, running),
         "max_gamma_spread_after_10s": after(spread, 10.0, running),
         "max_gamma_dot_error_after_5s": after(np.abs(gdot - gamma_dot_d), 5.0, running),
-        "max_path_error_m_after_5s": after(epf_grid, 5.0),
+        "max_path_error_m_after_5s": after(epf_grid, 5.0, running),
         "min_separation_m": min_sep,
         "dropped_packets": int(
             gate_counts.get("dropped_inactive_edge", 0) + gate_counts.get("dropped_loss", 0)

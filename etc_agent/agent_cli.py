@@ -1,0 +1,339 @@
+"""``etc-agent``: one UAV's agent process.
+
+    etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--comm etc|periodic:HZ]
+              [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
+
+Flight sequence (every timeout is in mission seconds, so it holds at any speedup):
+
+1. connect to the autopilot, learn its kind from the HEARTBEAT (ArduCopter GUIDED / PX4 OFFBOARD), ask
+   for telemetry, and place the vehicle's local NED origin in the scenario's ENU frame from its
+   GPS_GLOBAL_ORIGIN (or HOME_POSITION);
+2. switch to GUIDED / OFFBOARD (PX4: with setpoints already flowing), arm (retried while the autopilot
+   says it is not ready), take off (ArduCopter: NAV_TAKEOFF; PX4: climb with setpoints), fly to the
+   ready point (the initial position, or the start of the run-up when the trajectory starts at speed);
+3. report ``ready`` on zenoh and wait for the fleet's start announcement (epoch, speedup);
+4. fly: every tick (``--rate``, and at each instant an out-edge the latest sample is owed to becomes
+   active) read telemetry and the packets that arrived, step the agent core, stream
+   SET_POSITION_TARGET_LOCAL_NED (pos + vel + acc) and publish the samples; log everything;
+5. after t_f plus ``--margin``: hold the final point and exit 0.  SIGTERM / Ctrl-C: log and exit cleanly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from etc_agent.agent_core import AgentCore
+from etc_agent.agent_log import AgentLog
+from etc_agent.peer_link import PeerLink
+from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
+from network.geo import LocalFrame
+from network.mission import MissionAnnouncement
+from network.scenario import Scenario, load_scenario
+from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
+
+MAV_RESULT_ACCEPTED = 0
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_NAV_TAKEOFF = 22
+
+
+class AgentError(RuntimeError):
+    """A failure the agent reports in one line and exits non-zero for."""
+
+
+def _triple(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 3 or not all(np.isfinite(vals)):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON,ALT (three numbers)")
+    return vals  # type: ignore[return-value]
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (np.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="etc-agent", description="One UAV's event-triggered coordination agent.")
+    p.add_argument("--scenario", required=True, help="scenario file (TOML)")
+    p.add_argument("--id", type=int, required=True, help="this vehicle's id in the scenario")
+    p.add_argument("--mavlink", required=True, help="tcp:HOST:PORT, udpin:HOST:PORT or serial:DEV:BAUD")
+    p.add_argument("--zenoh", required=True, help="the fleet router's endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--allow-non-loopback", action="store_true", help="allow a zenoh endpoint on another host")
+    p.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ (continuous baseline)")
+    p.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
+    p.add_argument("--rate", type=_positive, default=50.0, help="setpoint / control rate in mission Hz")
+    p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
+    p.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
+    p.add_argument("--log", default=".", help="directory for agent_<id>.jsonl")
+    p.add_argument("--ready-tol", type=_positive, default=0.5, help="metres from the ready point to be ready")
+    p.add_argument("--start-timeout", type=_positive, default=600.0, help="mission s to wait for the start")
+    p.add_argument("--link-timeout", type=_positive, default=1.0, help="mission s of silence = link lost")
+    return p
+
+
+class Agent:
+    """The shell around :class:`AgentCore`: vehicle link, peer link, clock, log."""
+
+    def __init__(self, args: argparse.Namespace, scenario: Scenario) -> None:
+        self.args = args
+        self.sc = scenario
+        self.vid = args.id
+        self.origin = args.origin or scenario.origin
+        self.core = AgentCore(scenario, args.id, args.comm)
+        self.log = AgentLog(Path(args.log) / f"agent_{args.id}.jsonl")
+        self.frame: LocalFrame | None = None
+        self.t_mission: float | None = None
+
+    def wall(self, mission_s: float) -> float:
+        return mission_s / self.args.speedup
+
+    def info(self, msg: str, **kw: object) -> None:
+        self.log.write("info", t=self.t_mission, msg=msg, **kw)
+        print(f"etc-agent {self.vid}: {msg}", file=sys.stderr, flush=True)
+
+    # -- 1-2: preflight -----------------------------------------------------------------------------
+    def preflight(self, veh: VehicleLink) -> None:
+        kind = veh.connect(self.wall(60.0))
+        self.info(f"connected to {kind.name} system {veh.target_system} at {veh.url}")
+        veh.request_streams()
+        veh.wait(
+            lambda: veh.tm.pos_ned is not None and (veh.tm.origin or veh.tm.home) is not None,
+            self.wall(60.0),
+            "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
+        )
+        geo = veh.tm.origin or veh.tm.home
+        self.frame = LocalFrame.from_geodetic(*geo, self.origin)
+        self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
+        here = veh.tm.pos_ned.copy()
+
+        def hold_here() -> None:
+            veh.send_setpoint(here)
+
+        if kind.setpoints_before_mode:
+            t_end = time.monotonic() + self.wall(1.0)
+            veh.wait(lambda: time.monotonic() > t_end, self.wall(5.0), "setpoints flowing", every=hold_here)
+        self._retry(
+            "mode " + ("GUIDED" if kind.takeoff_by_command else "OFFBOARD"),
+            veh,
+            lambda: veh.set_mode(kind.guided),
+            hold_here,
+            lambda: veh.in_guided(),
+        )
+        self._retry(
+            "arming",
+            veh,
+            lambda: veh.command(MAV_CMD_COMPONENT_ARM_DISARM, 1.0),
+            hold_here,
+            lambda: veh.tm.armed,
+            timeout_mission=120.0,
+        )
+        self.info("armed")
+        ready_ned = self.frame.position_to_ned(self.core.runup.ready_point)
+        climb = np.array([here[0], here[1], ready_ned[2]])
+        if kind.takeoff_by_command:
+            alt = float(-ready_ned[2])
+            res = veh.command(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
+            if res != MAV_RESULT_ACCEPTED:
+                raise AgentError(f"takeoff to {alt:.1f} m refused (MAV_RESULT {res})")
+        self._fly_to(veh, climb, "takeoff altitude", tol=1.0, keep_sending=not kind.takeoff_by_command)
+        self._fly_to(veh, ready_ned, "the ready point", tol=self.args.ready_tol)
+
+    def _retry(self, what, veh, attempt, keepalive, done, timeout_mission: float = 60.0) -> None:
+        deadline = time.monotonic() + self.wall(timeout_mission)
+        while True:
+            res = attempt()
+            if res == MAV_RESULT_ACCEPTED:
+                try:
+                    veh.wait(done, self.wall(5.0), what, every=keepalive)
+                    return
+                except LinkError:
+                    pass
+            if time.monotonic() > deadline:
+                why = f" ({veh.statustext[-1]})" if veh.statustext else ""
+                raise AgentError(f"{what} refused for {timeout_mission:.0f} mission s{why}")
+            t_next = time.monotonic() + self.wall(1.0)
+            while time.monotonic() < t_next:
+                veh.poll()
+                keepalive()
+                time.sleep(min(0.05, self.wall(0.1)))
+
+    def _fly_to(self, veh: VehicleLink, target_ned: np.ndarray, what: str, tol: float, keep_sending=True):
+        def near() -> bool:
+            p, v = veh.tm.pos_ned, veh.tm.vel_ned
+            return p is not None and np.linalg.norm(p - target_ned) < tol and np.linalg.norm(v) < 0.5
+
+        def send() -> None:
+            if keep_sending:
+                veh.send_setpoint(target_ned)
+
+        veh.wait(near, self.wall(120.0), what, every=send)
+        self.info(f"reached {what}", pos_ned=veh.tm.pos_ned.tolist())
+
+    # -- 3-5: the mission ---------------------------------------------------------------------------
+    def wait_start(self, veh: VehicleLink, peer: PeerLink) -> MissionAnnouncement:
+        ready_ned = self.frame.position_to_ned(self.core.runup.ready_point)
+        pos = self.frame.position_to_enu(veh.tm.pos_ned)
+        peer.report("ready", tuple(float(x) for x in pos), detail=f"{veh.kind.name} sys {veh.target_system}")
+        self.info("ready; waiting for the start")
+        deadline = time.monotonic() + self.wall(self.args.start_timeout)
+        while True:
+            m = peer.wait_mission(0.1)
+            veh.poll()
+            veh.send_setpoint(ready_ned)
+            if m is not None:
+                if abs(m.speedup - self.args.speedup) > 1e-9:
+                    raise AgentError(
+                        f"the fleet announced speedup {m.speedup}, this agent runs {self.args.speedup}"
+                    )
+                if abs(m.t_f - self.sc.t_f) > 1e-9:
+                    raise AgentError(f"the fleet announced t_f {m.t_f}, the scenario says {self.sc.t_f}")
+                return m
+            if peer.aborted() is not None:
+                raise AgentError(f"the fleet was aborted before the start: {peer.aborted().reason}")
+            if time.monotonic() > deadline:
+                raise AgentError(f"no start announcement within {self.args.start_timeout} mission s")
+
+    def fly(self, veh: VehicleLink, peer: PeerLink, m: MissionAnnouncement) -> None:
+        clock = m.clock()
+        core, frame, log = self.core, self.frame, self.log
+        period = 1.0 / self.args.rate
+        t_stop = self.sc.t_f + self.args.margin
+        link_lost = False
+        reported = "ready"
+        self.info("start announced", epoch=m.epoch, speedup=m.speedup)
+        k = int(np.floor(clock.now() / period))
+        while True:
+            now = clock.now()
+            self.t_mission = now
+            veh.poll()
+            silent = veh.silent_for()
+            if silent > self.wall(self.args.link_timeout) and not link_lost:
+                link_lost = True
+                self.info("vehicle link lost", silent_wall_s=silent)
+            elif link_lost and silent < self.wall(self.args.link_timeout):
+                link_lost = False
+                self.info("vehicle link back")
+            for pkt in peer.drain():
+                s = core.use(pkt)
+                if s is not None:
+                    log.write("rx", t=now, **{"from": s.sender}, seq=s.seq, t_k=s.t_k, kind=int(pkt.kind))
+            pos = frame.position_to_enu(veh.tm.pos_ned)
+            vel = frame.vector_to_enu(veh.tm.vel_ned)
+            out = core.step(now, pos, vel)
+            sp = out.setpoint
+            veh.send_setpoint(
+                frame.position_to_ned(sp.pos), frame.vector_to_ned(sp.vel), frame.vector_to_ned(sp.acc)
+            )
+            for s in out.samples:
+                log.write("sample", t_k=s.t_k, g=s.gamma, gd=s.gamma_dot, seq=s.seq)
+            for p in out.sent:
+                peer.publish(p)
+                log.write("tx", t=now, seq=p.sample.seq, dest=p.dest, kind=int(p.kind))
+            if now >= 0.0:
+                c = core.coord
+                nbrs = self.sc.schedule.in_neighbours(self.vid, now)
+                log.write(
+                    "tick",
+                    t=now,
+                    g=c.gamma,
+                    gd=c.gamma_dot,
+                    gdd=c.gamma_ddot,
+                    alpha=c.alpha,
+                    pos=pos.tolist(),
+                    epf=(pos - core.path(c.gamma)).tolist(),
+                    est={str(j): c.estimate_of(j, now) for j in nbrs},
+                )
+                state = "arrived" if c.arrived else "running"
+                if state != reported:
+                    peer.report(state, tuple(float(x) for x in pos))
+                    reported = state
+            if now >= t_stop:
+                break
+            if peer.aborted() is not None:
+                self.info(f"aborted by the fleet: {peer.aborted().reason}")
+                break
+            k = max(k + 1, int(np.floor(now / period)) + 1)
+            t_next = min(k * period, core.coord.next_deadline()) if now >= 0 else k * period
+            clock.sleep_until(t_next)
+        veh.send_setpoint(frame.position_to_ned(core.setpoint().pos))
+
+    def end(self, peer: PeerLink | None, state: str, detail: str = "") -> None:
+        counts = dict(peer.counts) if peer is not None else {}
+        self.log.write(
+            "end",
+            t=self.t_mission,
+            state=state,
+            detail=detail,
+            samples=self.core.counters["samples"],
+            transmissions=self.core.counters["transmissions"],
+            rejected=self.core.rejected,
+            peer=counts,
+        )
+        if peer is not None:
+            with contextlib.suppress(Exception):  # the session may already be gone; the log has it
+                peer.report(state, detail=detail[:400])
+
+
+def _raise_exit(signum, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        mavlink_url(args.mavlink)
+        parse_endpoint(args.zenoh, allow_non_loopback=args.allow_non_loopback)
+        sc = load_scenario(args.scenario)
+        sc.vehicle(args.id)
+    except (ValueError, KeyError, EndpointError) as exc:
+        print(f"etc-agent: {exc}", file=sys.stderr)
+        return 2
+    signal.signal(signal.SIGTERM, _raise_exit)
+    agent = Agent(args, sc)
+    settings = ZenohSettings(mode="client", connect=(args.zenoh,), allow_non_loopback=args.allow_non_loopback)
+    peer = None
+    state, detail, code = "stopped", "", 0
+    try:
+        with (
+            PeerLink(sc.fleet, args.id, settings, agent.core.filter) as peer,
+            VehicleLink(args.mavlink) as veh,
+        ):
+            peer.report("starting")
+            agent.preflight(veh)
+            m = agent.wait_start(veh, peer)
+            peer.report("running")
+            agent.fly(veh, peer, m)
+            state = "arrived" if agent.core.coord.arrived else "stopped"
+            agent.end(peer, state)
+            peer = None
+    except (AgentError, LinkError) as exc:
+        state, detail, code = "failed", str(exc), 1
+        agent.info(f"failed: {exc}")
+    except (KeyboardInterrupt, SystemExit) as exc:
+        state, detail = "stopped", f"signal ({exc!r})"
+        code = 0 if isinstance(exc, SystemExit) and exc.code in (0, 143, None) else 130
+        agent.info("stopped by signal")
+    finally:
+        if peer is not None or state != "arrived":
+            agent.end(None, state, detail)
+        agent.log.close()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
