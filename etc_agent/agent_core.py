@@ -125,7 +125,7 @@ class AgentCore:
         """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at ``now``
         (before mission time 0: the run-up, no coordination)."""
         if now < 0.0:
-            return TickOutput(SetpointENU(*self.runup.setpoint(now)))
+            return TickOutput(self.setpoint(now))
         res = self.coord.advance(now, Measurement(now, tuple(position), tuple(velocity)))
         out = TickOutput(self.setpoint(), samples=res.samples)
         for tx in res.transmissions:
@@ -136,7 +136,10 @@ class AgentCore:
         self.counters["transmissions"] += len(out.packets)
         return out
 
-    def setpoint(self) -> SetpointENU:
+    def setpoint(self, now: float | None = None) -> SetpointENU:
+        """The setpoint for the coordination state now (the run-up's when ``now`` < 0)."""
+        if now is not None and now < 0.0:
+            return SetpointENU(*self.runup.setpoint(now))
         c = self.coord
         g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
         if c.arrived:

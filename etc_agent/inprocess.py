@@ -108,7 +108,7 @@ def run_inprocess(
     t_stop = scenario.t_f + margin_s if t_end is None else t_end
     k0 = int(round(t_start / dt))
     for vid, a in agents.items():
-        vehicles[vid].command(a.step(k0 * dt, *vehicles[vid].state()).setpoint, k0 * dt)
+        vehicles[vid].command(a.setpoint(k0 * dt), k0 * dt)
     steps = int(round(t_stop / dt))
     for k in range(k0 + 1, steps + 1):
         t = k * dt
