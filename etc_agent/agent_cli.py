@@ -231,7 +231,7 @@ class Agent:
             for pkt in peer.drain():
                 s = core.use(pkt)
                 if s is not None:
-                    log.write("rx", t=now, **{"from": s.sender}, seq=s.seq, t_k=s.t_k, kind=int(pkt.kind))
+                    log.write("rx", t=now, **{"from": s.sender}, seq=s.seq, t_k=s.t_k, resend=int(pkt.kind))
             pos = frame.position_to_enu(veh.tm.pos_ned)
             vel = frame.vector_to_enu(veh.tm.vel_ned)
             out = core.step(now, pos, vel)
@@ -239,26 +239,11 @@ class Agent:
             veh.send_setpoint(
                 frame.position_to_ned(sp.pos), frame.vector_to_ned(sp.vel), frame.vector_to_ned(sp.acc)
             )
-            for s in out.samples:
-                log.write("sample", t_k=s.t_k, g=s.gamma, gd=s.gamma_dot, seq=s.seq)
             for p in out.sent:
                 peer.publish(p)
-                log.write("tx", t=now, seq=p.sample.seq, dest=p.dest, kind=int(p.kind))
+            log.tick(core, now, pos, out)
             if now >= 0.0:
-                c = core.coord
-                nbrs = self.sc.schedule.in_neighbours(self.vid, now)
-                log.write(
-                    "tick",
-                    t=now,
-                    g=c.gamma,
-                    gd=c.gamma_dot,
-                    gdd=c.gamma_ddot,
-                    alpha=c.alpha,
-                    pos=pos.tolist(),
-                    epf=(pos - core.path(c.gamma)).tolist(),
-                    est={str(j): c.estimate_of(j, now) for j in nbrs},
-                )
-                state = "arrived" if c.arrived else "running"
+                state = "arrived" if core.coord.arrived else "running"
                 if state != reported:
                     peer.report(state, tuple(float(x) for x in pos))
                     reported = state

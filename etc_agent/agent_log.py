@@ -5,7 +5,7 @@ most that last fraction of a second.  Records (``k`` is the kind):
 
 * ``{"k": "tick", "t", "g", "gd", "gdd", "alpha", "pos": [e, n, u], "epf": [...], "est": {j: ghat}}``
 * ``{"k": "sample", "t_k", "g", "gd", "seq"}`` (an event, or a periodic sample)
-* ``{"k": "tx", "t", "seq", "dest", "kind"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
+* ``{"k": "tx", "t", "seq", "dest", "resend"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
 * ``{"k": "info", "t", "msg", ...}`` for the flight sequence, ``{"k": "end", ...}`` with counters.
 
 :func:`read_trace` rebuilds the :class:`etc_agent.summary.Trace` from a log (a truncated last line, as
@@ -17,9 +17,12 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from etc_agent.summary import Trace
+
+if TYPE_CHECKING:
+    from etc_agent.agent_core import AgentCore, TickOutput
 
 
 class AgentLog:
@@ -30,15 +33,36 @@ class AgentLog:
         self.flush_s = flush_s
         self._last_flush = time.monotonic()
 
-    def write(self, kind: str, **fields: Any) -> None:
+    def write(self, record_kind: str, /, **fields: Any) -> None:
         if self._f is None:
             return
-        fields["k"] = kind
+        fields["k"] = record_kind
         self._f.write(json.dumps(fields, separators=(",", ":"), allow_nan=False, default=float) + "\n")
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self._f.flush()
             self._last_flush = now
+
+    def tick(self, core: AgentCore, now: float, pos, out: TickOutput) -> None:
+        """The records of one agent tick: its samples, transmissions and (from t = 0) its state."""
+        for s in out.samples:
+            self.write("sample", t_k=s.t_k, g=s.gamma, gd=s.gamma_dot, seq=s.seq)
+        for p in out.sent:
+            self.write("tx", t=now, seq=p.sample.seq, dest=p.dest, resend=int(p.kind))
+        if now < 0.0:
+            return
+        c = core.coord
+        self.write(
+            "tick",
+            t=now,
+            g=c.gamma,
+            gd=c.gamma_dot,
+            gdd=c.gamma_ddot,
+            alpha=c.alpha,
+            pos=[float(x) for x in pos],
+            epf=[float(x) for x in (pos - core.path(c.gamma))],
+            est={str(j): c.estimate_of(j, now) for j in core.scenario.schedule.in_neighbours(core.vid, now)},
+        )
 
     def flush(self) -> None:
         if self._f is not None:

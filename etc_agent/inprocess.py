@@ -21,6 +21,7 @@ from typing import Protocol
 import numpy as np
 
 from etc_agent.agent_core import AgentCore, SetpointENU
+from etc_agent.agent_log import AgentLog
 from etc_agent.summary import Trace, summarize
 from network.gate_rules import GateCore
 from network.geo import LocalFrame
@@ -96,10 +97,12 @@ def run_inprocess(
     keep_samples: bool = False,
     t_start: float = 0.0,
     agents: dict[int, AgentCore] | None = None,
+    logs: dict[int, AgentLog] | None = None,
 ) -> FleetRun:
     """Fly ``scenario`` with the given vehicle models from ``t_start`` (negative: fly the run-up first)
     until ``t_end`` (default t_f + margin); ``keep_samples`` keeps every sample taken (with the plan's
-    initial sample first) in ``FleetRun.samples``.  Traces are recorded from mission time 0."""
+    initial sample first) in ``FleetRun.samples``.  Traces are recorded from mission time 0; ``logs``
+    (one per vehicle) receive the same records as the agent processes write."""
     if agents is None:
         agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
     gate = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
@@ -122,6 +125,8 @@ def run_inprocess(
             vehicles[vid].command(out.setpoint, t)
             for data in out.packets:
                 gate.on_packet(vid, data, t)
+            if logs is not None:
+                logs[vid].tick(a, t, pos, out)
             if t < 0.0:
                 continue
             tr = traces[vid]

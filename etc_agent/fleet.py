@@ -1,0 +1,462 @@
+"""The fleet launcher: the gate, the vehicles and one agent per vehicle as real processes over
+loopback (or the same cores in one process), and the run folder they leave.
+
+Run folder::
+
+    run.json            fleet, zenoh_endpoint, each vehicle's MAVLink URL, pids (written once the fleet is up)
+    scenario.toml       the scenario that ran (with the command line's overrides applied)
+    agent_<id>.jsonl    each agent's log (etc_agent/agent_log.py)
+    gate/               gate_events.jsonl and status.json
+    vehicle_<id>.tlog   each bundled vehicle's MAVLink telemetry log
+    logs/<process>.log  each process's stdout and stderr
+    summary.json        the figures (etc_agent/summary.py), plus mode, comm, speedup, mission_wall_s, failures
+    figures/*.png       the paper's figures (etc_agent/report.py)
+
+Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
+(then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import tomli_w
+
+from etc_agent.agent_core import AgentCore
+from etc_agent.agent_log import AgentLog, read_records, read_trace
+from etc_agent.inprocess import run_inprocess, sitl_vehicles
+from etc_agent.summary import summarize
+from network.fleet_monitor import FleetMonitor
+from network.mission import MissionAnnouncement
+from network.scenario import Scenario, parse_scenario
+from network.zenoh_config import ZenohSettings, free_tcp_port
+
+PR_SET_PDEATHSIG = 1
+
+
+class FleetError(RuntimeError):
+    """The fleet could not start or fly; the message names what failed."""
+
+
+@dataclass
+class FleetOptions:
+    scenario: Path
+    speedup: float = 1.0
+    comm: str = "etc"
+    out: Path | None = None
+    inprocess: bool = False
+    vehicle_urls: list[str] | None = None  # external vehicles (None: start the bundled SITL)
+    origin: tuple[float, float, float] | None = None
+    personality: str = "ardupilot"
+    margin: float = 2.0
+    ekf_delay: float = 2.0
+    ready_timeout: float = 180.0  # mission s for every agent to be ready
+    regulation: float | None = None
+    threshold: float | None = None
+    figures: bool = True
+    progress: bool = True
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen
+    log: Path
+    expected_exit: bool = False
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    with contextlib.suppress(OSError):
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def scenario_with_overrides(path: Path, opts: FleetOptions) -> tuple[dict, Scenario]:
+    """The scenario document with the command line's overrides, and its validated form."""
+    import tomllib
+
+    doc = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    co = doc.setdefault("coordination", {})
+    if opts.regulation is not None:
+        co["regulation_k"] = opts.regulation
+    if opts.threshold is not None:
+        co.setdefault("threshold", {})["c1"] = opts.threshold
+    if opts.vehicle_urls is not None:
+        for v, url in zip(doc.get("vehicles", []), opts.vehicle_urls, strict=False):
+            v["mavlink"] = url
+    return doc, parse_scenario(doc, str(path))
+
+
+def default_out(sc: Scenario) -> Path:
+    return Path("runs") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+
+
+class Fleet:
+    """One run of the multi-process fleet (``run()``); always stops its children."""
+
+    def __init__(self, opts: FleetOptions) -> None:
+        self.opts = opts
+        doc, self.sc = scenario_with_overrides(opts.scenario, opts)
+        self.out = Path(opts.out or default_out(self.sc))
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
+        self.scenario_path = self.out / "scenario.toml"
+        self.scenario_path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+        self.children: list[Child] = []
+        self.failures: list[str] = []
+        self.endpoint = ""
+        self.urls: dict[int, str] = {}
+
+    def wall(self, mission_s: float) -> float:
+        return mission_s / self.opts.speedup
+
+    # -- processes ----------------------------------------------------------------------------------
+    def start(self, name: str, argv: list[str]) -> Child:
+        log = self.out / "logs" / f"{name}.log"
+        f = log.open("wb")
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-u", *argv],
+                stdout=f,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent,
+                start_new_session=True,
+            )
+        finally:
+            f.close()
+        child = Child(name, proc, log)
+        self.children.append(child)
+        return child
+
+    def wait_line(self, child: Child, prefix: str, timeout_wall: float) -> str:
+        """Wait for the child to print a line starting with ``prefix``; return the rest of it."""
+        deadline = time.monotonic() + timeout_wall
+        while time.monotonic() < deadline:
+            for line in child.log.read_text(errors="replace").splitlines():
+                if line.startswith(prefix):
+                    return line[len(prefix) :].strip()
+            if child.proc.poll() is not None:
+                raise FleetError(
+                    f"{child.name} exited with code {child.proc.returncode} before it was ready: "
+                    f"{self._tail(child)}"
+                )
+            time.sleep(0.02)
+        raise FleetError(f"{child.name} printed no {prefix!r} line within {timeout_wall:.0f} s")
+
+    @staticmethod
+    def _tail(child: Child, n: int = 3) -> str:
+        lines = child.log.read_text(errors="replace").strip().splitlines()
+        return " | ".join(lines[-n:]) if lines else "(no output)"
+
+    def check_children(self) -> None:
+        for c in self.children:
+            code = c.proc.poll()
+            if code is not None and not c.expected_exit and not any(c.name in f for f in self.failures):
+                self.failures.append(f"{c.name} (pid {c.pid}) exited with code {code}: {self._tail(c)}")
+
+    def stop_all(self, grace_wall: float = 5.0) -> None:
+        alive = [c for c in self.children if c.proc.poll() is None]
+        for c in alive:
+            c.expected_exit = True
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(c.pid, signal.SIGTERM)
+        deadline = time.monotonic() + grace_wall
+        for c in alive:
+            try:
+                c.proc.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                os.killpg(c.pid, signal.SIGKILL)
+                c.proc.wait()
+
+    # -- the run ------------------------------------------------------------------------------------
+    def launch(self) -> None:
+        o, sc = self.opts, self.sc
+        port = free_tcp_port()
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        py = "-m"
+        gate = self.start(
+            "gate",
+            [
+                py,
+                "network.gate_cli",
+                "--scenario",
+                str(self.scenario_path),
+                "--listen",
+                self.endpoint,
+                "--log",
+                str(self.out / "gate"),
+                "--status",
+                str(self.out / "gate" / "status.json"),
+            ],
+        )
+        self.wait_line(gate, "READY", 30.0)
+        if o.vehicle_urls is None:
+            vehicles = {}
+            for v in sc.vehicles:
+                vehicles[v.id] = self.start(
+                    f"vehicle_{v.id}",
+                    [
+                        py,
+                        "sitl_vehicle.cli",
+                        "--scenario",
+                        str(self.scenario_path),
+                        "--id",
+                        str(v.id),
+                        "--port",
+                        "0",
+                        "--speedup",
+                        repr(o.speedup),
+                        "--personality",
+                        o.personality,
+                        "--ekf-delay",
+                        repr(o.ekf_delay),
+                        "--tlog",
+                        str(self.out / f"vehicle_{v.id}.tlog"),
+                        "--status",
+                        str(self.out / f"vehicle_{v.id}_status.json"),
+                    ],
+                )
+            for vid, child in vehicles.items():
+                self.urls[vid] = self.wait_line(child, "READY", 30.0)
+        else:
+            for v in sc.vehicles:
+                if not v.mavlink:
+                    raise FleetError(
+                        f"vehicle {v.id} has no MAVLink URL (--vehicle-urls or vehicles.mavlink)"
+                    )
+                self.urls[v.id] = v.mavlink
+        for v in sc.vehicles:
+            argv = [
+                py,
+                "etc_agent.agent_cli",
+                "--scenario",
+                str(self.scenario_path),
+                "--id",
+                str(v.id),
+                "--mavlink",
+                self.urls[v.id],
+                "--zenoh",
+                self.endpoint,
+                "--speedup",
+                repr(o.speedup),
+                "--comm",
+                o.comm,
+                "--log",
+                str(self.out),
+                "--margin",
+                repr(o.margin),
+            ]
+            if o.origin is not None:
+                argv += ["--origin", ",".join(repr(x) for x in o.origin)]
+            self.start(f"agent_{v.id}", argv)
+        self.write_run_json()
+
+    def write_run_json(self) -> None:
+        info = {
+            "fleet": self.sc.fleet,
+            "scenario": str(self.scenario_path),
+            "zenoh_endpoint": self.endpoint,
+            "speedup": self.opts.speedup,
+            "comm": self.opts.comm,
+            "vehicles": [{"id": vid, "mavlink": url} for vid, url in sorted(self.urls.items())],
+            "pids": {c.name: c.pid for c in self.children},
+            "launcher_pid": os.getpid(),
+        }
+        (self.out / "run.json").write_text(json.dumps(info, indent=2))
+
+    def fly(self) -> float:
+        """Wait for every agent to be ready, announce the start, follow the mission; returns its wall time."""
+        o, sc = self.opts, self.sc
+        settings = ZenohSettings(mode="client", connect=(self.endpoint,))
+        with FleetMonitor(sc.fleet, settings) as mon:
+            deadline = time.monotonic() + self.wall(o.ready_timeout)
+            missing = tuple(sc.ids)
+            while missing:
+                missing = mon.wait_for(sc.ids, "ready", timeout=0.5)
+                self.check_children()
+                if self.failures:
+                    raise FleetError("a process failed before the start: " + "; ".join(self.failures))
+                if missing and time.monotonic() > deadline:
+                    raise FleetError(
+                        f"vehicles {list(missing)} not ready after {o.ready_timeout:.0f} mission s "
+                        f"(see {self.out / 'logs'})"
+                    )
+            runup = max(AgentCore(sc, vid).runup.duration for vid in sc.ids)
+            epoch = time.time() + self.wall(runup + 1.0) + 0.3
+            m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f)
+            mon.announce(m)
+            clock = m.clock()
+            wall0 = time.time()
+            t_end = sc.t_f + o.margin
+            agents = [c for c in self.children if c.name.startswith("agent_")]
+            next_print = 0.0
+            while any(c.proc.poll() is None for c in agents):
+                time.sleep(0.05)
+                for c in agents:
+                    if c.proc.poll() == 0:
+                        c.expected_exit = True
+                self.check_children()
+                if self.failures:
+                    mon.announce(replace(m, kind="abort", reason="; ".join(self.failures)[:400]))
+                    break
+                now = clock.now()
+                if now > t_end + self.wall(10.0) * o.speedup:
+                    self.failures.append(f"agents still running {now - t_end:.1f} mission s after the end")
+                    break
+                if o.progress and time.monotonic() >= next_print:
+                    next_print = time.monotonic() + 1.0
+                    print(self.progress_line(now), file=sys.stderr, flush=True)
+            return time.time() - max(wall0, epoch)
+
+    def progress_line(self, now: float) -> str:
+        gammas = []
+        for vid in self.sc.ids:
+            r = _last_tick(self.out / f"agent_{vid}.jsonl")
+            if r is not None:
+                gammas.append(r["g"])
+        spread = f"{max(gammas) - min(gammas):.4f}" if len(gammas) == self.sc.n else "-"
+        try:
+            st = json.loads((self.out / "gate" / "status.json").read_text())
+            pk = st.get("counters", {}).get("delivered", 0)
+        except (OSError, ValueError):
+            pk = "-"
+        return f"t = {now:7.2f} s   gamma spread {spread}   packets delivered {pk}"
+
+
+def _last_tick(path: Path) -> dict | None:
+    try:
+        with path.open("rb") as f:
+            f.seek(0, os.SEEK_END)
+            f.seek(max(0, f.tell() - 4096))
+            lines = f.read().decode(errors="replace").splitlines()
+    except OSError:
+        return None
+    for line in reversed(lines):
+        if '"k":"tick"' in line:
+            try:
+                return json.loads(line)
+            except ValueError:
+                continue
+    return None
+
+
+def gate_counters(out: Path) -> dict:
+    """The gate's counters from its status file, or recounted from its event log."""
+    try:
+        return json.loads((out / "gate" / "status.json").read_text()).get("counters", {})
+    except (OSError, ValueError):
+        counts: dict = {}
+        ev = out / "gate" / "gate_events.jsonl"
+        if ev.exists():
+            for r in read_records(ev):
+                counts[r.get("outcome", "?")] = counts.get(r.get("outcome", "?"), 0) + 1
+        return counts
+
+
+def summarize_run(out: Path, sc: Scenario, extra: dict) -> dict:
+    """summary.json of a run folder, from the agents' logs and the gate's counters."""
+    traces, path_end, normal = [], {}, {}
+    for vid in sc.ids:
+        log = out / f"agent_{vid}.jsonl"
+        tr = read_trace(log, vid) if log.exists() else None
+        core = AgentCore(sc, vid)
+        path_end[vid], normal[vid] = core.path(sc.t_f), core.vel_path(sc.t_f)
+        if tr is None or len(tr.t) < 2:
+            extra.setdefault("failures", []).append(f"agent {vid} logged no mission")
+            continue
+        traces.append(tr)
+    summary = {"t_f": sc.t_f}
+    if len(traces) == sc.n:
+        summary = summarize(traces, sc.t_f, path_end, normal, gate_counters(out), sc.coordination.pace[-1][1])
+    summary.update(extra)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def run_processes(opts: FleetOptions) -> tuple[Path, dict]:
+    fleet = Fleet(opts)
+    wall = None
+    try:
+        fleet.launch()
+        wall = fleet.fly()
+    except FleetError as exc:
+        fleet.failures.append(str(exc))
+    except KeyboardInterrupt:
+        fleet.failures.append("interrupted (Ctrl-C)")
+    finally:
+        fleet.stop_all()
+    extra = {
+        "mode": "processes",
+        "comm": opts.comm,
+        "speedup": opts.speedup,
+        "mission_wall_s": wall,
+        "failures": fleet.failures,
+        "exit_codes": {c.name: c.proc.returncode for c in fleet.children},
+    }
+    return fleet.out, summarize_run(fleet.out, fleet.sc, extra)
+
+
+def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
+    """The same mission in one process on a virtual clock, leaving the same run folder."""
+    doc, sc = scenario_with_overrides(opts.scenario, opts)
+    out = Path(opts.out or default_out(sc))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scenario.toml").write_text(tomli_w.dumps(doc), encoding="utf-8")
+    agents = {v.id: AgentCore(sc, v.id, opts.comm) for v in sc.vehicles}
+    t0 = -(max(a.runup.duration for a in agents.values()) + 1.0)
+    logs = {vid: AgentLog(out / f"agent_{vid}.jsonl", flush_s=1.0) for vid in agents}
+    wall0 = time.time()
+    try:
+        run = run_inprocess(
+            sc,
+            sitl_vehicles(sc, agents, t0),
+            opts.comm,
+            t_start=t0,
+            agents=agents,
+            logs=logs,
+            margin_s=opts.margin,
+        )
+    finally:
+        for log in logs.values():
+            log.close()
+    wall = time.time() - wall0
+    (out / "gate").mkdir(exist_ok=True)
+    with (out / "gate" / "gate_events.jsonl").open("w") as f:
+        for e in run.gate.events:
+            f.write(json.dumps(e.as_dict()) + "\n")
+    (out / "gate" / "status.json").write_text(json.dumps(run.gate.snapshot(), indent=1))
+    extra = {
+        "mode": "inprocess",
+        "comm": opts.comm,
+        "speedup": None,
+        "mission_wall_s": wall,
+        "realtime_factor": (sc.t_f + opts.margin - t0) / wall,
+        "failures": [],
+    }
+    return out, summarize_run(out, sc, extra)
+
+
+def run_fleet(opts: FleetOptions) -> tuple[Path, dict]:
+    out, summary = run_inprocess_folder(opts) if opts.inprocess else run_processes(opts)
+    if opts.figures:
+        try:
+            from etc_agent.report import write_figures
+
+            write_figures(out)
+        except Exception as exc:  # figures are a courtesy: the summary and the logs are the record
+            summary.setdefault("warnings", []).append(f"figures not written: {exc}")
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return out, summary

@@ -1,0 +1,108 @@
+"""``etc-fleet``: run a fleet, redraw a run's figures.
+
+etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--out DIR]
+              [--vehicles bundled|external --vehicle-urls URL,URL,...] [--origin LAT,LON,ALT]
+              [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
+etc-fleet report DIR
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from etc_agent.agent_cli import _positive, _triple
+from etc_agent.fleet import FleetOptions, run_fleet
+from etc_agent.trigger import parse_comm
+from network.scenario import ScenarioError, load_scenario
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="etc-fleet", description="Event-triggered coordinated fleet.")
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="fly a scenario")
+    r.add_argument("scenario")
+    r.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
+    r.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ")
+    r.add_argument("--inprocess", action="store_true", help="same cores, one process, virtual clock")
+    r.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>-<time>-<pid>)")
+    r.add_argument("--vehicles", choices=("bundled", "external"), default="bundled")
+    r.add_argument("--vehicle-urls", default=None, help="MAVLink URLs, comma-separated, in vehicle id order")
+    r.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
+    r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
+    r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
+    r.add_argument("--threshold", type=_positive, default=None, metavar="C1", help="override threshold c1")
+    r.add_argument("--margin", type=float, default=2.0, help="mission seconds flown after t_f")
+    r.add_argument("--ekf-delay", type=float, default=2.0, help="bundled SITL: simulated s until armable")
+    r.add_argument("--no-figures", action="store_true")
+    r.add_argument("--quiet", action="store_true", help="no live progress")
+    rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
+    rep.add_argument("dir", type=Path)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.cmd == "report":
+        from etc_agent.report import main as report_main
+
+        return report_main([str(args.dir)])
+    try:
+        sc = load_scenario(args.scenario)
+        parse_comm(args.comm, 0.03)
+    except (ScenarioError, ValueError) as exc:
+        print(f"etc-fleet: {exc}", file=sys.stderr)
+        return 2
+    if args.regulation is not None and not args.regulation >= 0:
+        ap.error(f"--regulation {args.regulation}: must be >= 0")
+    if not args.margin >= 0:
+        ap.error(f"--margin {args.margin}: must be >= 0 s")
+    urls = None
+    if args.vehicles == "external":
+        urls = args.vehicle_urls.split(",") if args.vehicle_urls else [v.mavlink for v in sc.vehicles]
+        if len(urls) != sc.n or not all(urls):
+            ap.error(f"--vehicles external needs {sc.n} MAVLink URLs (--vehicle-urls or vehicles.mavlink)")
+    elif args.vehicle_urls:
+        ap.error("--vehicle-urls needs --vehicles external")
+    if args.inprocess and urls is not None:
+        ap.error("--inprocess flies the bundled vehicle cores; it cannot fly external vehicles")
+    opts = FleetOptions(
+        scenario=Path(args.scenario),
+        speedup=args.speedup,
+        comm=args.comm,
+        out=args.out,
+        inprocess=args.inprocess,
+        vehicle_urls=urls,
+        origin=args.origin,
+        personality=args.personality,
+        margin=args.margin,
+        ekf_delay=args.ekf_delay,
+        regulation=args.regulation,
+        threshold=args.threshold,
+        figures=not args.no_figures,
+        progress=not args.quiet,
+    )
+    out, summary = run_fleet(opts)
+    keys = (
+        "arrival_s",
+        "arrival_spread_s",
+        "mean_arrival_minus_tf_s",
+        "events",
+        "transmissions",
+        "deliveries",
+        "max_gamma_spread_after_10s",
+        "min_separation_m",
+        "rejected_packets",
+        "mission_wall_s",
+        "failures",
+    )
+    print(json.dumps({k: summary.get(k) for k in keys}, indent=1))
+    print(f"run folder: {out}")
+    return 1 if summary.get("failures") else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
