@@ -1,0 +1,75 @@
+"""CPU share of one ``sitl-vehicle`` process at speedup 1 with 50 Hz telemetry, hovering in GUIDED.
+
+    python bench/sitl_cpu.py [--seconds 20] [--personality ardupilot|px4] [--speedup 1]
+
+Starts the process, connects a pymavlink client, asks for LOCAL_POSITION_NED, ATTITUDE and
+GLOBAL_POSITION_INT at 50 Hz (simulated time), arms, takes off to 5 m, streams pos+vel setpoints at
+50 Hz, and reads the process's CPU time from /proc over the measured window.  Prints the figures (the real
+ArduCopter SITL uses about 5% of a core at speedup 1); the vehicle reports its real-time factor at exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tests.integration.conftest_sitl import command, connect, retry_command, sitl_process  # noqa: E402
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds")
+    ap.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--frame-hz", type=float, default=None, help="passed to sitl-vehicle")
+    args = ap.parse_args()
+    with sitl_process(
+        "--personality", args.personality, "--speedup", str(args.speedup), "--ekf-delay", "0.5"
+    ) as s:
+        m = connect(s.port)
+        for msg_id in (32, 30, 33):
+            command(m, 511, msg_id, 20_000)
+        if args.personality == "ardupilot":
+            retry_command(m, 176, 1, 4)
+        retry_command(m, 400, 1)
+        command(m, 22, 0, 0, 0, 0, 0, 0, 5.0 if args.personality == "ardupilot" else 493.0)
+        time.sleep(6.0 / args.speedup)
+        if args.personality == "px4":
+            for _ in range(5):
+                m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 3520, 0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+                time.sleep(0.05)
+            command(m, 176, 1, 6, 0)
+        while m.recv_match(blocking=False) is not None:
+            pass  # drop what queued up during the takeoff
+        received = 0
+        cpu0, wall0 = _cpu_seconds(s.proc.pid), time.time()
+        next_sp = wall0
+        while time.time() - wall0 < args.seconds:
+            if time.time() >= next_sp:
+                next_sp += 0.02 / args.speedup
+                m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 3520, 0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
+            if m.recv_match(blocking=True, timeout=0.005) is not None:
+                received += 1
+        cpu1, wall1 = _cpu_seconds(s.proc.pid), time.time()
+        m.close()
+        summary = json.loads(s.exit_summary().strip().splitlines()[-1].removeprefix("EXIT "))
+    wall = wall1 - wall0
+    print(f"personality={args.personality} speedup={args.speedup} window={wall:.1f} s")
+    print(f"messages received by the client: {received / wall:.0f}/s (3 streams at 50 Hz + heartbeat)")
+    print(f"sitl-vehicle CPU share: {100.0 * (cpu1 - cpu0) / wall:.2f}% of one core")
+    print(f"achieved real-time factor (whole run): {summary['rtf']:.3f}")
+
+
+if __name__ == "__main__":
+    main()
