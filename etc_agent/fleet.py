@@ -322,11 +322,11 @@ class Fleet:
             return time.time() - max(wall0, epoch)
 
     def progress_line(self, now: float) -> str:
-        gammas = []
+        gammas = []  # gamma - t of each agent's latest tick: the spread of gamma at one instant
         for vid in self.sc.ids:
             r = _last_tick(self.out / f"agent_{vid}.jsonl")
             if r is not None:
-                gammas.append(r["g"])
+                gammas.append(r["g"] - min(r["t"], self.sc.t_f))
         spread = f"{max(gammas) - min(gammas):.4f}" if len(gammas) == self.sc.n else "-"
         try:
             st = json.loads((self.out / "gate" / "status.json").read_text())
