@@ -510,7 +510,8 @@ class Endpoint:
         """Run until ``stop`` is set (by a signal handler) or ``duration`` simulated seconds passed."""
         stack, node = self.node.stack, self.node
         dt = 1.0 / self.cfg.frame_hz
-        next_status = next_rtf = time.time()
+        next_status = time.time()
+        next_rtf = next_status + self.cfg.rtf_log_period_s
         while not self.stop and (duration is None or stack.t < duration):
             deadline = self.wall_of_sim(stack.t + dt)
             self.poll(deadline - time.time())  # at least once per frame, even when running late
