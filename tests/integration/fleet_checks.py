@@ -1,0 +1,50 @@
+"""Checks of a run folder shared by the fleet tests: the gate's topology rule and the sending rule."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from etc_agent.agent_log import read_records
+from network.scenario import Scenario
+
+
+def deliveries_on_inactive_edges(run: Path, sc: Scenario) -> list[dict]:
+    events = read_records(run / "gate" / "gate_events.jsonl")
+    return [
+        e
+        for e in events
+        if e.get("outcome") == "delivered" and not sc.schedule.active(e["dest"], e["sender"], e["t_arrival"])
+    ]
+
+
+def missing_samples(run: Path, sc: Scenario, slack: float = 0.01) -> list[tuple[int, int, int]]:
+    """(sender, seq, receiver) for every sample that the rules say must arrive but never did: the
+    receiver's edge was active for a whole slot after the sample was first sent and before the next
+    sample was."""
+    delivered = {
+        (e["sender"], e["seq"], e["dest"])
+        for e in read_records(run / "gate" / "gate_events.jsonl")
+        if e.get("outcome") == "delivered"
+    }
+    missing = []
+    sched = sc.schedule
+    for j in sc.ids:
+        first_tx: dict[int, float] = {}
+        for r in read_records(run / f"agent_{j}.jsonl"):
+            if r.get("k") == "tx":
+                first_tx.setdefault(r["seq"], r["t"])
+        seqs = sorted(first_tx)
+        outs = {i for k in range(sched.max_lookahead()) for i in sched.digraph_of(k).out_neighbours(j)}
+        for n, seq in enumerate(seqs):
+            t0 = first_tx[seq] + slack
+            t1 = first_tx[seqs[n + 1]] - slack if n + 1 < len(seqs) else sc.t_f
+            for i in outs:
+                s = sched.next_switch(t0)  # whole slots only
+                while s < t1 and not math.isinf(s):
+                    s_end = sched.next_switch(s)
+                    if s_end <= t1 and sched.active(i, j, s) and (j, seq, i) not in delivered:
+                        missing.append((j, seq, i))
+                        break
+                    s = s_end
+    return missing
