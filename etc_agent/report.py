@@ -41,7 +41,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from etc_agent.agent_core import desired_path  # noqa: E402
 from etc_agent.agent_log import read_records  # noqa: E402
 from network.scenario import Scenario, ScenarioError, load_scenario  # noqa: E402
-from network.schedule import PeriodicSchedule, Schedule  # noqa: E402
+from network.schedule import Digraph, PeriodicSchedule, Schedule  # noqa: E402
 
 _AGENT_LOG = re.compile(r"agent_(\d+)\.jsonl$")
 #: Resolution of the common time grid used for gamma_i - gamma_j (s).
@@ -187,64 +187,82 @@ def _save(fig: Figure, path: Path) -> Path:
 
 
 def _time_axis(ax: Axes, run: RunData) -> None:
-    ax.set_xlim(0.0, run.t_end)
-    ax.axvline(run.scenario.t_f, color="0.5", lw=0.8, ls="--")
+    """Mission time from 0 to the last tick, with t_f marked and the time after it shaded."""
+    t_f = run.scenario.t_f
+    ax.set_xlim(0.0, max(run.t_end, t_f))
+    ax.axvline(t_f, color="0.5", lw=0.8, ls="--")
+    if run.t_end > t_f:
+        ax.axvspan(t_f, run.t_end, color="0.92", zorder=0, lw=0)
+    ax.text(
+        t_f, 0.98, " t_f", transform=ax.get_xaxis_transform(), ha="left", va="top", fontsize=8, color="0.4"
+    )
     ax.set_xlabel("t [s]")
     ax.grid(True, alpha=0.3)
 
 
+def _legend_right(ax: Axes, **kw) -> None:
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0, **kw)
+
+
+def _before_arrival(v: VehicleLog, t_f: float) -> np.ndarray:
+    """Mask of the ticks before the vehicle's virtual time reached t_f (the coordinated part of the run)."""
+    return v.gamma < t_f - 1e-9
+
+
 def fig_paths(run: RunData, out: Path) -> Path:
-    """Desired paths p_d,i over [0, t_f] (solid), flown paths (dotted), start blue, end red; 3-D and top."""
+    """Desired paths p_d,i over [0, t_f] (solid), flown paths (dotted), start blue, end red: a 3-D view and,
+    below it, the top view drawn to scale with north to the right (east down, so it is a rotated map)."""
     sc = run.scenario
-    fig = plt.figure(figsize=(13, 6.5))
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    top = fig.add_subplot(1, 2, 2)
+    fig = plt.figure(figsize=(12, 10))
+    gs = fig.add_gridspec(2, 1, height_ratios=(2.3, 1.0))
+    ax3 = fig.add_subplot(gs[0], projection="3d")
+    top = fig.add_subplot(gs[1])
     s = np.linspace(0.0, sc.t_f, 300)
     pts = []
     for v in sc.vehicles:
         pd = desired_path(sc, v.id)(s)
         pts.append(pd)
         c = _colour(v.id)
-        ax3.plot(pd[:, 0], pd[:, 1], pd[:, 2], color=c, lw=1.6, label=f"UAV {v.id}")
-        top.plot(pd[:, 0], pd[:, 1], color=c, lw=1.6, label=f"UAV {v.id}")
-        for k, col in ((0, "tab:blue"), (-1, "tab:red")):
-            ax3.scatter(*pd[k], color=col, s=28, depthshade=False, zorder=5)
-            top.scatter(pd[k, 0], pd[k, 1], color=col, s=28, zorder=5)
+        ax3.plot(pd[:, 0], pd[:, 1], pd[:, 2], color=c, lw=1.4, alpha=0.7, label=f"UAV {v.id}")
+        top.plot(pd[:, 1], pd[:, 0], color=c, lw=1.4, alpha=0.7, label=f"UAV {v.id}")
         log = run.vehicles.get(v.id)
         if log is not None and len(log.t):
             p = log.pos[:: max(1, len(log.t) // 1500)]
             pts.append(p)
-            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.2, ls=":")
-            top.plot(p[:, 0], p[:, 1], color=c, lw=1.2, ls=":")
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=2.0, ls=":")
+            top.plot(p[:, 1], p[:, 0], color=c, lw=2.0, ls=":")
+        for k, col in ((0, "tab:blue"), (-1, "tab:red")):
+            ax3.scatter(*pd[k], color=col, s=30, depthshade=False, zorder=5)
+            top.scatter(pd[k, 1], pd[k, 0], color=col, s=30, zorder=5)
     allp = np.vstack(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    span = np.maximum(hi - lo, 1.0)
-    ax3.set_box_aspect(tuple(np.clip(span / span.max(), 0.35, 1.0)))
+    span = np.maximum(allp.max(axis=0) - allp.min(axis=0), 1.0)
+    ax3.set_box_aspect(tuple(np.clip(span / span.max(), 0.3, 1.0)), zoom=1.15)
     ax3.set_xlabel("x east [m]")
     ax3.set_ylabel("y north [m]")
     ax3.set_zlabel("z up [m]")
-    ax3.view_init(elev=22, azim=-60)
+    ax3.view_init(elev=20, azim=-55)
     ax3.set_title("desired (solid) and flown (dotted) paths")
-    top.set_aspect("equal", adjustable="datalim")
-    top.set_xlabel("x east [m]")
-    top.set_ylabel("y north [m]")
-    top.set_title("top view")
+    top.set_aspect("equal", adjustable="box")
+    top.invert_yaxis()
+    top.set_xlabel("y north [m]")
+    top.set_ylabel("x east [m]")
+    top.set_title("top view (to scale, north to the right)")
     top.grid(True, alpha=0.3)
     handles, labels = top.get_legend_handles_labels()
     handles += [
-        plt.Line2D([], [], color="k", lw=1.6),
-        plt.Line2D([], [], color="k", lw=1.2, ls=":"),
+        plt.Line2D([], [], color="k", lw=1.4),
+        plt.Line2D([], [], color="k", lw=2.0, ls=":"),
         plt.Line2D([], [], color="tab:blue", marker="o", ls=""),
         plt.Line2D([], [], color="tab:red", marker="o", ls=""),
     ]
-    labels += ["desired", "flown", "start p_d(0)", "end p_d(t_f)"]
-    top.legend(handles, labels, loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=9)
+    labels += ["desired", "flown", "start p_d,i(0)", "end p_d,i(t_f)"]
+    ax3.legend(handles, labels, loc="upper left", bbox_to_anchor=(-0.05, 1.0), fontsize=9)
     fig.suptitle(_title(run, "Time-coordinated path following"))
     fig.tight_layout()
     return _save(fig, out / "paths_3d.png")
 
 
-def _shown_digraphs(schedule: Schedule, t_f: float) -> tuple[list[tuple[str, object]], float]:
+def _shown_digraphs(schedule: Schedule, t_f: float) -> tuple[list[tuple[str, Digraph]], float]:
     """(label, digraph) per panel and the time window of the activity strip."""
     if isinstance(schedule, PeriodicSchedule):
         n = len(schedule.digraphs)
@@ -256,12 +274,12 @@ def _shown_digraphs(schedule: Schedule, t_f: float) -> tuple[list[tuple[str, obj
         return panels, 0.3
     times = list(getattr(schedule, "times", (0.0,)))[:MAX_TIMED_PANELS]
     panels = [(f"D{k + 1}: from {t:g} s", schedule.digraph_of(k)) for k, t in enumerate(times)]
-    last = times[-1] if times else 0.0
-    window = 0.3 if last < 0.3 else min(t_f, 1.25 * last + 0.1)
-    return panels, window
+    end = schedule.switch_time(len(panels))  # the strip ends where the first digraph not drawn begins
+    window = end if math.isfinite(end) else max(0.3, 1.25 * times[-1])
+    return panels, min(window, t_f)
 
 
-def _draw_digraph(ax: Axes, g, title: str) -> None:
+def _draw_digraph(ax: Axes, g: Digraph, title: str) -> None:
     n = g.n
     ang = np.pi / 2 - 2 * np.pi * np.arange(n) / n
     xy = np.c_[np.cos(ang), np.sin(ang)]
@@ -306,6 +324,7 @@ def fig_digraphs(run: RunData, out: Path) -> Path:
         t0 = t1
     strip.set_yticks(range(len(edges)), [f"{j}→{i}" for i, j in edges])
     strip.set_ylim(-0.7, len(edges) - 0.3)
+    strip.invert_yaxis()
     strip.set_xlim(0.0, window)
     strip.set_xlabel("t [s]")
     strip.set_ylabel("edge j→i (active)")
@@ -339,7 +358,7 @@ def fig_gamma_differences(run: RunData, out: Path) -> Path:
     ax.axhline(0.0, color="k", lw=0.6)
     _time_axis(ax, run)
     ax.set_ylabel("γ_i − γ_j [s]")
-    ax.legend(ncol=2 if len(pairs) > 5 else 1, fontsize=8, loc="upper right")
+    _legend_right(ax, ncol=2 if len(pairs) > 10 else 1)
     ax.set_title(_title(run, "Coordination errors γ_i − γ_j (i < j)"))
     fig.tight_layout()
     return _save(fig, out / "gamma_differences.png")
@@ -355,9 +374,14 @@ def fig_gamma_dot(run: RunData, out: Path) -> Path:
     starts = [p[0] for p in pace] + [run.t_end]
     values = [p[1] for p in pace] + [pace[-1][1]]
     ax.step(starts, values, where="post", color="k", ls="--", lw=1.4, label="γ̇_d (plan)")
+    running = [v.gamma_dot[_before_arrival(v, run.scenario.t_f)] for v in run.vehicles.values()]
+    vals = np.concatenate(running + [np.array(values)])
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = max(0.05, 0.08 * (hi - lo))
+    ax.set_ylim(lo - pad, hi + pad)  # gamma' drops to 0 once gamma = t_f: off the scale, in the shade
     _time_axis(ax, run)
     ax.set_ylabel("γ̇_i")
-    ax.legend(fontsize=8, loc="upper right")
+    _legend_right(ax)
     ax.set_title(_title(run, "Rates of the virtual times γ̇_i"))
     fig.tight_layout()
     return _save(fig, out / "gamma_dot.png")
@@ -373,7 +397,7 @@ def fig_path_errors(run: RunData, out: Path) -> Path:
     _time_axis(ax, run)
     ax.grid(True, which="both", alpha=0.25)
     ax.set_ylabel("|e_PF,i| [m]")
-    ax.legend(fontsize=8, loc="upper right")
+    _legend_right(ax)
     ax.set_title(_title(run, "Path-following errors"))
     fig.tight_layout()
     return _save(fig, out / "path_errors.png")
@@ -400,7 +424,7 @@ def fig_events(run: RunData, out: Path) -> Path:
 
 
 _DROP_STYLE = {
-    "dropped_inactive_edge": dict(marker="x", color="0.6", s=14, lw=0.8, label="dropped: inactive edge"),
+    "dropped_inactive_edge": dict(marker="x", color="0.45", s=24, lw=1.0, label="dropped: inactive edge"),
     "dropped_loss": dict(marker="x", color="tab:red", s=22, lw=1.2, label="dropped: loss"),
 }
 
@@ -434,7 +458,7 @@ def fig_deliveries(run: RunData, events: Sequence[dict], out: Path) -> Path:
         elif e["outcome"] in dropped:
             t_a = e.get("t_arrival")
             dropped[e["outcome"]][0].append(float(t_a) if _finite(t_a) else float(e["t"]))
-            dropped[e["outcome"]][1].append(row[key])
+            dropped[e["outcome"]][1].append(row[key] - 0.42)  # above the row's delivery ticks
             counts[key]["dropped"] += 1
     if edges:
         ax.eventplot(
@@ -453,7 +477,7 @@ def fig_deliveries(run: RunData, events: Sequence[dict], out: Path) -> Path:
         ax.scatter(ts, [len(edges)] * len(ts), marker="s", s=14, color="k", label="rejected", zorder=3)
         labels.append(f"rejected ({len(rejected)})")
     ax.set_yticks(range(nrows), labels)
-    ax.set_ylim(-0.6, max(nrows, 1) - 0.4)
+    ax.set_ylim(-0.7, max(nrows, 1) - 0.4)
     ax.invert_yaxis()
     _time_axis(ax, run)
     ax.set_ylabel("edge j→i (delivered / dropped)")

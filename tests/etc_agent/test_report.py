@@ -7,10 +7,12 @@ import json
 import shutil
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 from matplotlib import image
 
 from etc_agent.agent_core import AgentCore
@@ -146,6 +148,20 @@ def test_without_gate_events_the_other_figures_are_drawn(run_dir: Path, tmp_path
     for p in paths:
         assert_png_drawn(p)
     assert not (d / "figures" / "deliveries.png").exists()
+
+
+def test_a_timed_schedule_is_drawn_from_its_first_digraphs(run_dir: Path, tmp_path: Path) -> None:
+    d = tmp_path / "timed"
+    shutil.copytree(run_dir, d, ignore=shutil.ignore_patterns("figures"))
+    doc = tomllib.loads(PAPER.read_text(encoding="utf-8"))
+    doc["topology"] = {
+        "kind": "timed",
+        "changes": [{"t": 0.1 * k, "edges": [[1 + (k + 1) % 5, 1 + k % 5]]} for k in range(7)],
+    }
+    (d / "scenario.toml").write_text(tomli_w.dumps(doc), encoding="utf-8")
+    paths = write_figures(d)
+    assert_png_drawn(d / "figures" / "digraphs.png")
+    assert len(paths) == len(FIGURES)
 
 
 def test_main_prints_the_written_paths(run_dir: Path, capsys: pytest.CaptureFixture) -> None:
