@@ -119,12 +119,24 @@ def read_vehicle_log(path: Path, vid: int) -> VehicleLog:
     )
 
 
+GATE_OUTCOMES = ("delivered", "dropped_inactive_edge", "dropped_loss", "rejected")
+
+
+def _int(x: object) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool)
+
+
 def read_gate_events(path: Path) -> list[dict]:
-    """The gate's event log (records without a finite ``t`` and an ``outcome`` are skipped)."""
+    """The gate's packet decisions (:meth:`GateEvent.as_dict` records).  Other records (the gate's
+    ``mission_start``), and decisions without a finite ``t`` or, unless rejected, without integer
+    ``sender`` and ``dest``, are skipped; a missing or non-finite ``t_arrival`` becomes ``t``."""
     out = []
     for r in read_records(path):
-        if isinstance(r, dict) and _finite(r.get("t")) and isinstance(r.get("outcome"), str):
-            out.append(r)
+        if not isinstance(r, dict) or r.get("outcome") not in GATE_OUTCOMES or not _finite(r.get("t")):
+            continue
+        if r["outcome"] != "rejected" and not (_int(r.get("sender")) and _int(r.get("dest"))):
+            continue
+        out.append({**r, "t_arrival": r["t_arrival"] if _finite(r.get("t_arrival")) else r["t"]})
     return out
 
 
@@ -201,7 +213,8 @@ def _time_axis(ax: Axes, run: RunData) -> None:
 
 
 def _legend_right(ax: Axes, **kw) -> None:
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0, **kw)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0, **kw)
 
 
 def _before_arrival(v: VehicleLog, t_f: float) -> np.ndarray:
@@ -432,12 +445,7 @@ _DROP_STYLE = {
 def fig_deliveries(run: RunData, events: Sequence[dict], out: Path) -> Path:
     """Per edge j -> i: delivered packets (ticks at delivery time) and dropped ones (crosses at arrival)."""
     edges = sorted(
-        {
-            (int(e["dest"]), int(e["sender"]))
-            for e in events
-            if e["outcome"] != "rejected" and _finite(e.get("dest")) and _finite(e.get("sender"))
-        },
-        key=lambda e: (e[1], e[0]),
+        {(e["dest"], e["sender"]) for e in events if e["outcome"] != "rejected"}, key=lambda e: (e[1], e[0])
     )
     row = {e: r for r, e in enumerate(edges)}
     rejected = [e for e in events if e["outcome"] == "rejected"]
@@ -445,19 +453,16 @@ def fig_deliveries(run: RunData, events: Sequence[dict], out: Path) -> Path:
     fig, ax = plt.subplots(figsize=(10, 1.5 + 0.42 * max(nrows, 1)))
     counts = {e: {"delivered": 0, "dropped": 0} for e in edges}
     delivered: dict[tuple[int, int], list[float]] = {e: [] for e in edges}
-    dropped: dict[str, tuple[list[float], list[int]]] = {k: ([], []) for k in _DROP_STYLE}
+    dropped: dict[str, tuple[list[float], list[float]]] = {k: ([], []) for k in _DROP_STYLE}
     for e in events:
         if e["outcome"] == "rejected":
             continue
-        key = (int(e["dest"]), int(e["sender"]))
-        if key not in row:
-            continue
+        key = (e["dest"], e["sender"])
         if e["outcome"] == "delivered":
             delivered[key].append(float(e["t"]))
             counts[key]["delivered"] += 1
-        elif e["outcome"] in dropped:
-            t_a = e.get("t_arrival")
-            dropped[e["outcome"]][0].append(float(t_a) if _finite(t_a) else float(e["t"]))
+        else:
+            dropped[e["outcome"]][0].append(float(e["t_arrival"]))
             dropped[e["outcome"]][1].append(row[key] - 0.42)  # above the row's delivery ticks
             counts[key]["dropped"] += 1
     if edges:

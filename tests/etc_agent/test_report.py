@@ -89,6 +89,8 @@ def write_run_folder(dst: Path, t_end: float = 3.0, scenario: Path = PAPER) -> P
             )
     (dst / "gate").mkdir(exist_ok=True)
     with (dst / "gate" / "gate_events.jsonl").open("w", encoding="utf-8") as f:
+        f.write(json.dumps({"t": t0, "outcome": "mission_start", "mission": {"speedup": 1.0}}) + "\n")
+        f.write(json.dumps({"t": 0.5, "outcome": "delivered", "sender": None}) + "\n")  # malformed
         for e in run.gate.events:
             f.write(json.dumps(e.as_dict()) + "\n")
     (dst / "summary.json").write_text(json.dumps(run.summary), encoding="utf-8")
@@ -124,6 +126,8 @@ def test_the_log_reader_keeps_mission_time_and_the_events(run_dir: Path) -> None
     summary = json.loads((run_dir / "summary.json").read_text())
     assert [len(v.samples) for v in run.vehicles.values()] == summary["events"]
     assert run.gate_events is not None and any(e["outcome"] == "delivered" for e in run.gate_events)
+    decisions = (run_dir / "gate" / "gate_events.jsonl").read_text().splitlines()[2:]
+    assert len(run.gate_events) == len(decisions)  # the gate's mission_start and a malformed record left out
 
 
 def test_a_truncated_last_line_and_bad_records_are_skipped(run_dir: Path, tmp_path: Path) -> None:
