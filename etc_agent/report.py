@@ -525,6 +525,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RunFolderError as e:
         print(f"report: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        print(f"report: cannot write the figures of {args[0]}: {e}", file=sys.stderr)
+        return 2
     for p in paths:
         print(p)
     return 0
