@@ -10,7 +10,11 @@ Rules, for a packet that arrives on key ``tx/<k>`` at gate mission time ``t_a``:
    ``t_a`` by more than ``max_future_s``, ranges, and no replay of an older sequence number.  A resend of the
    latest sample (same sample again) is forwarded; invalid packets are counted as ``rejected`` and
    ``rejected_<reason>``, never raised.
-2. Topology: the packet from j goes to receiver i only if the edge ``(i, j)`` is active at ``t_a``.  Receivers
+2. Topology: the packet from j goes to receiver i only if the edge ``(i, j)`` is active at the packet's
+   transmission time ``t_send`` (the slot it was sent in, as on a TDMA medium), which must be consistent with
+   its arrival: ``t_a - max_transit_s <= t_send <= t_a + max_skew_s`` (else ``dropped_late`` /
+   ``rejected_skew``).  Judging by ``t_send`` rather than ``t_a`` keeps a packet sent at the end of a slot
+   from being lost to the transport's delay, which the sender could not know about.  Receivers
    are every active out-neighbour of j when ``dest == 0``, else only ``dest``.  The *candidate* receivers of
    j are the out-neighbours of j in any digraph of the schedule; each candidate not reached because its edge
    is inactive counts one ``dropped_inactive_edge`` (for ``dest != 0`` only ``dest`` is a candidate).
@@ -73,6 +77,7 @@ class GateEvent:
     dest: int
     outcome: str
     reason: str = ""
+    t_send: float | None = None
 
     def as_dict(self) -> dict:
         return {
@@ -83,6 +88,7 @@ class GateEvent:
             "dest": self.dest,
             "outcome": self.outcome,
             "reason": self.reason,
+            "t_send": self.t_send,
         }
 
 
@@ -96,6 +102,8 @@ class GateCore:
     ids: Sequence[int]
     overhead_bytes: int = DEFAULT_OVERHEAD_BYTES
     max_future_s: float = 0.5
+    max_transit_s: float = 0.25
+    max_skew_s: float = 0.05
     counters: Counter = field(default_factory=Counter)
     edges: dict[tuple[int, int], Counter] = field(default_factory=dict)
     events: list[GateEvent] = field(default_factory=list)
@@ -112,7 +120,7 @@ class GateCore:
         }
         self._free: dict[int, float] = {}
         self._last: dict[int, float] = {}
-        self._heap: list[tuple[float, int, Delivery, float]] = []
+        self._heap: list[tuple[float, int, Delivery, float, float]] = []
         self._order = 0
 
     # -- input --------------------------------------------------------------------------------------
@@ -137,24 +145,31 @@ class GateCore:
                 reason = "unknown_sender"
             elif dest != 0 and (dest not in self._idset or dest == sender):
                 reason = "bad_dest"
+        if not reason and p is not None and p.t_send > t_arrival + self.max_skew_s:
+            reason = "skew"
         if v.outcome == "rejected" or reason:
             self._rejected(t_arrival, reason, sender, seq, dest)
             return []
         self._filter.commit(v)
         if v.outcome == "duplicate":
             self.counters["resends"] += 1
+        t_send = p.t_send
+        late = t_send < t_arrival - self.max_transit_s
         candidates = self._candidates[sender] if dest == 0 else (dest,)
         out: list[Delivery] = []
         for i in candidates:
             tally = self.edges.setdefault((i, sender), Counter())
-            if not self.schedule.active(i, sender, t_arrival):
-                self._drop(tally, t_arrival, sender, seq, i, "dropped_inactive_edge")
+            if late:
+                self._drop(tally, t_arrival, sender, seq, i, "dropped_late", t_send)
+                continue
+            if not self.schedule.active(i, sender, t_send):
+                self._drop(tally, t_arrival, sender, seq, i, "dropped_inactive_edge", t_send)
                 continue
             if self._loss_rng.random() < self.spec.loss:
-                self._drop(tally, t_arrival, sender, seq, i, "dropped_loss")
+                self._drop(tally, t_arrival, sender, seq, i, "dropped_loss", t_send)
                 continue
             d = Delivery(i, self._deliver_time(i, len(data), t_arrival), data, sender, seq)
-            heapq.heappush(self._heap, (d.t_deliver, self._order, d, t_arrival))
+            heapq.heappush(self._heap, (d.t_deliver, self._order, d, t_arrival, t_send))
             self._order += 1
             out.append(d)
         return out
@@ -164,10 +179,12 @@ class GateCore:
         """Pop (in delivery order) and count every delivery with ``t_deliver <= t``."""
         out = []
         while self._heap and self._heap[0][0] <= t:
-            _, _, d, t_a = heapq.heappop(self._heap)
+            _, _, d, t_a, t_send = heapq.heappop(self._heap)
             self.counters["delivered"] += 1
             self.edges[(d.dest, d.sender)]["delivered"] += 1
-            self.events.append(GateEvent(d.t_deliver, t_a, d.sender, d.seq, d.dest, "delivered"))
+            self.events.append(
+                GateEvent(d.t_deliver, t_a, d.sender, d.seq, d.dest, "delivered", t_send=t_send)
+            )
             out.append(d)
         return out
 
@@ -203,10 +220,12 @@ class GateCore:
         self._last[i] = t_d
         return t_d
 
-    def _drop(self, tally: Counter, t: float, sender: int, seq: int, dest: int, outcome: str) -> None:
+    def _drop(
+        self, tally: Counter, t: float, sender: int, seq: int, dest: int, outcome: str, t_send: float
+    ) -> None:
         self.counters[outcome] += 1
         tally[outcome] += 1
-        self.events.append(GateEvent(t, t, sender, seq, dest, outcome))
+        self.events.append(GateEvent(t, t, sender, seq, dest, outcome, t_send=t_send))
 
     def _rejected(self, t: float, reason: str, sender: int = 0, seq: int = 0, dest: int = 0) -> None:
         self.counters["rejected"] += 1

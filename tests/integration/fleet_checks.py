@@ -10,11 +10,13 @@ from network.scenario import Scenario
 
 
 def deliveries_on_inactive_edges(run: Path, sc: Scenario) -> list[dict]:
+    """Deliveries whose edge was inactive in the slot the packet was sent in."""
     events = read_records(run / "gate" / "gate_events.jsonl")
     return [
         e
         for e in events
-        if e.get("outcome") == "delivered" and not sc.schedule.active(e["dest"], e["sender"], e["t_arrival"])
+        if e.get("outcome") == "delivered"
+        and not sc.schedule.active(e["dest"], e["sender"], e.get("t_send", e["t_arrival"]))
     ]
 
 

@@ -185,3 +185,26 @@ def test_replay_rejected_resend_forwarded_and_log():
     snap = g.snapshot()
     assert snap["counters"]["delivered"] == 6
     assert snap["edges"]["2<-1"]["delivered"] == 2
+
+
+def _sent_at(sender: int, seq: int, t_send: float) -> bytes:
+    return encode(Packet(Sample(sender, seq, t_send, 1.0, 1.0), t_send, 0, Kind.SAMPLE))
+
+
+def test_a_packet_sent_in_its_slot_is_delivered_even_if_it_reaches_the_gate_after_the_switch():
+    """The topology is judged at the transmission time (TDMA slot), not at the transport's arrival."""
+    sched = PeriodicSchedule(N, 0.03, (Digraph.of(N, [(2, 1)]), Digraph.of(N, [(3, 2)])))
+    g = core(sched)
+    out = g.on_packet(1, _sent_at(1, 1, 0.0295), 0.0340)  # sent in D1, arrives in D2
+    assert [d.dest for d in out] == [2]
+    out = g.on_packet(1, _sent_at(1, 2, 0.0305), 0.0306)  # sent in D2: 1 -> 2 inactive
+    assert out == [] and g.counters["dropped_inactive_edge"] == 1
+
+
+def test_stale_and_future_transmission_stamps_are_not_trusted_for_the_topology():
+    sched = PeriodicSchedule(N, 0.03, (Digraph.of(N, [(2, 1)]), Digraph.of(N, [(3, 2)])))
+    g = core(sched)
+    assert g.on_packet(1, _sent_at(1, 1, 0.01), 0.01 + g.max_transit_s + 0.03) == []
+    assert g.counters["dropped_late"] == 1
+    assert g.on_packet(1, _sent_at(1, 2, 0.09), 0.09 - g.max_skew_s - 0.01) == []
+    assert g.counters["rejected_skew"] == 1
