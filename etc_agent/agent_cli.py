@@ -234,7 +234,9 @@ class Agent:
                     log.write("rx", t=now, **{"from": s.sender}, seq=s.seq, t_k=s.t_k, resend=int(pkt.kind))
             pos = frame.position_to_enu(veh.tm.pos_ned)
             vel = frame.vector_to_enu(veh.tm.vel_ned)
-            out = core.step(now, pos, vel)
+            # the telemetry is as old as the time since it arrived: the coordinator extrapolates from then
+            t_meas = now - (time.monotonic() - veh.tm.pos_at) * self.args.speedup
+            out = core.step(now, pos, vel, t_meas)
             sp = out.setpoint
             veh.send_setpoint(
                 frame.position_to_ned(sp.pos), frame.vector_to_ned(sp.vel), frame.vector_to_ned(sp.acc)

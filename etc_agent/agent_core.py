@@ -121,12 +121,16 @@ class AgentCore:
             self.counters["samples_used"] += 1
         return s
 
-    def step(self, now: float, position: np.ndarray, velocity: np.ndarray) -> TickOutput:
-        """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at ``now``
-        (before mission time 0: the run-up, no coordination)."""
+    def step(
+        self, now: float, position: np.ndarray, velocity: np.ndarray, t_meas: float | None = None
+    ) -> TickOutput:
+        """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at mission
+        time ``t_meas`` (default ``now``; the coordinator extrapolates it with the velocity).  Before
+        mission time 0: the run-up, no coordination."""
         if now < 0.0:
             return TickOutput(self.setpoint(now))
-        res = self.coord.advance(now, Measurement(now, tuple(position), tuple(velocity)))
+        meas = Measurement(now if t_meas is None else t_meas, tuple(position), tuple(velocity))
+        res = self.coord.advance(now, meas)
         out = TickOutput(self.setpoint(), samples=res.samples)
         for tx in res.transmissions:
             p = Packet(tx.sample, tx.t_send, tx.dest, tx.kind)
