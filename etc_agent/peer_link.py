@@ -6,6 +6,9 @@ the mission announcement and the agent's status report.  Shell only: no coordina
   another agent or claiming to come from this one are rejected) against mission time ``now()``; new
   samples are queued for :meth:`PeerLink.drain`, duplicates (resends) and rejections are counted.  Whether
   the sender is an in-neighbour at the sample's time is for the caller to check against the schedule.
+* ``packet_key`` (from the fleet key, :func:`network.auth.packet_key`): samples go out as authenticated
+  version 2 packets and only those whose MAC verifies are accepted (the filter gets the key); give the
+  session's credentials in ``settings.auth`` (:func:`network.auth.client_auth`).
 * ``now``: a callable giving mission time; by default the clock of the mission announcement, and before
   one is known packets are rejected as ``no_mission``.
 * Mission: the announcement on ``etc/<fleet>/mission`` is taken by a :class:`network.mission.MissionLatch`
@@ -45,6 +48,7 @@ class PeerLink:
         filter: SampleFilter,
         now: Callable[[], float] | None = None,
         max_queue: int = 10_000,
+        packet_key: bytes | None = None,
     ) -> None:
         self.fleet = fleet
         self.my_id = my_id
@@ -52,6 +56,9 @@ class PeerLink:
         self.filter = filter
         if filter.receiver is None:
             filter.receiver = my_id
+        if packet_key is not None:
+            filter.packet_key = packet_key
+        self.packet_key = filter.packet_key
         self.keys = FleetKeys(fleet)
         self.latch = MissionLatch(fleet)
         self.max_queue = max_queue
@@ -98,7 +105,7 @@ class PeerLink:
         """Send a sample (or a resend) on ``tx/<my_id>``."""
         if self._tx is None:
             raise RuntimeError("PeerLink is not open")
-        self._tx.put(encode(packet))
+        self._tx.put(encode(packet, self.packet_key))
         with self._cv:
             self._counts["sent"] += 1
 

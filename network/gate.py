@@ -14,8 +14,12 @@ and publishes each delivery of :class:`network.gate_rules.GateCore` on ``etc/<fl
 * Logs: every decision as a JSON line in ``<log>/gate_events.jsonl`` (flushed every ``flush_s``), mission
   messages too (``outcome`` ``mission_<outcome>``); counters in the status JSON (atomically replaced every
   ``status_s`` and at exit).
-* Strangers: anything on a tx key that is not ``tx/<id>`` is rejected as ``bad_key``; no callback lets an
-  exception out (unexpected ones are counted ``internal_error`` and printed to stderr).
+* Strangers: anything on a tx key that is not ``tx/<id>`` is rejected as ``bad_key``; a packet whose sender
+  is not the id of its key as ``sender_mismatch``; no callback lets an exception out (unexpected ones are
+  counted ``internal_error`` and printed to stderr).
+* Authentication (optional): ``settings.auth`` makes the router admit only sessions with the fleet's
+  credentials, and ``packet_key`` makes the gate accept only version 2 packets whose MAC verifies
+  (:mod:`network.auth`, :mod:`network.packet`).
 """
 
 from __future__ import annotations
@@ -52,11 +56,13 @@ class Gate:
         status_path: Path | None = None,
         flush_s: float = 0.1,
         status_s: float = 0.5,
+        packet_key: bytes | None = None,
     ) -> None:
         self.scenario = scenario
         self.settings = settings
         self.keys = FleetKeys(scenario.fleet)
         self.core = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
+        self.core._filter.packet_key = packet_key
         self.latch = MissionLatch(scenario.fleet)
         self.log_dir = log_dir
         self.status_path = status_path

@@ -15,14 +15,34 @@ Wire format, version 1: 48 bytes, little-endian, ``struct`` format ``<4sBBHHHIdd
     32     8    gamma_dot  gamma_j'(t_k)
     40     8    t_send     mission time of this transmission (s), >= t_k
 
+Version 2 (authenticated, used when the fleet has a key, see :mod:`network.auth`): 64 bytes, the 48
+bytes above with ``version`` = 2, followed by::
+
+    48     16   mac        HMAC-SHA256(packet_key, bytes 0..47), first 16 bytes
+
+A receiver with a packet key accepts only version 2 packets whose MAC verifies (``unsigned`` for a
+version 1 packet, ``bad_mac`` for a wrong MAC; compared in constant time); one without a key accepts
+only version 1 (``no_key`` for version 2).  So a fleet is all-keyed or all-unkeyed, and a stranger without
+the key can neither forge nor alter a sample of a keyed fleet; replays of genuine packets are caught by
+the sequence rules below.
+
 A receiver validates every packet (:func:`decode` then :class:`SampleFilter`) and drops, with a counted
 reason, anything of the wrong size, magic or version, non-finite values, a sender that does not match
 the key, a stamp too far in the future or before the mission, and replays or out-of-order sequence
 numbers.  Resends of the sample last accepted are counted as duplicates, not as rejections.
+
+Without a key, a stranger that can publish on ``tx/<j>`` can forge a valid sample of j with a higher
+sequence number: the gate forwards it, and j's genuine samples are then rejected as replays until j's
+numbering passes the forged one.  zenoh 1.10 attaches no publisher identity to a sample by default
+(``Sample.source_info`` is None), so the gate cannot pin a key to its publisher; the defences are the
+router's authentication (:class:`network.zenoh_config.ZenohAuth`), which keeps strangers off the router,
+and version 2 packets.
 """
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import math
 import struct
 from collections import Counter
@@ -31,8 +51,11 @@ from enum import IntEnum
 
 MAGIC = b"ETCS"
 VERSION = 1
+VERSION_AUTH = 2
 _FMT = struct.Struct("<4sBBHHHIdddd")
 SIZE = _FMT.size
+MAC_SIZE = 16
+SIZE_AUTH = SIZE + MAC_SIZE
 
 
 class Kind(IntEnum):
@@ -67,11 +90,17 @@ class Packet:
     kind: Kind = Kind.SAMPLE
 
 
-def encode(p: Packet) -> bytes:
+def mac(key: bytes, body: bytes) -> bytes:
+    """The version 2 MAC of the 48-byte ``body``."""
+    return hmac.new(key, body, hashlib.sha256).digest()[:MAC_SIZE]
+
+
+def encode(p: Packet, key: bytes | None = None) -> bytes:
+    """Version 1 bytes of ``p``, or version 2 (with the MAC) when a packet ``key`` is given."""
     s = p.sample
-    return _FMT.pack(
+    body = _FMT.pack(
         MAGIC,
-        VERSION,
+        VERSION if key is None else VERSION_AUTH,
         int(p.kind),
         s.sender,
         p.dest,
@@ -82,17 +111,27 @@ def encode(p: Packet) -> bytes:
         s.gamma_dot,
         p.t_send,
     )
+    return body if key is None else body + mac(key, body)
 
 
-def decode(data: bytes) -> Packet:
-    """Parse and check the self-contained rules (size, magic, version, kind, ids, finiteness)."""
-    if len(data) != SIZE:
-        raise PacketError("size", f"{len(data)} bytes, expected {SIZE}")
-    magic, version, kind, sender, dest, _res, seq, t_k, gamma, gamma_dot, t_send = _FMT.unpack(data)
+def decode(data: bytes, key: bytes | None = None) -> Packet:
+    """Parse and check the self-contained rules (size, magic, version, MAC with ``key``, kind, ids,
+    finiteness)."""
+    want = SIZE if key is None else SIZE_AUTH
+    if len(data) not in (SIZE, SIZE_AUTH):
+        raise PacketError("size", f"{len(data)} bytes, expected {want}")
+    magic, version, kind, sender, dest, _res, seq, t_k, gamma, gamma_dot, t_send = _FMT.unpack_from(data)
     if magic != MAGIC:
         raise PacketError("magic", f"{magic!r}")
-    if version != VERSION:
-        raise PacketError("version", f"version {version}, this build speaks {VERSION}")
+    if version not in (VERSION, VERSION_AUTH) or len(data) != (SIZE if version == VERSION else SIZE_AUTH):
+        raise PacketError("version", f"version {version} in {len(data)} bytes; this build speaks 1 and 2")
+    if key is None and version == VERSION_AUTH:
+        raise PacketError("no_key", "an authenticated (version 2) packet, and this receiver has no key")
+    if key is not None:
+        if version == VERSION:
+            raise PacketError("unsigned", "a version 1 packet; this fleet requires version 2 (with a MAC)")
+        if not hmac.compare_digest(mac(key, bytes(data[:SIZE])), bytes(data[SIZE:])):
+            raise PacketError("bad_mac", f"MAC does not verify (sender field {sender}, seq {seq})")
     if kind not in (Kind.SAMPLE, Kind.RESEND):
         raise PacketError("kind", f"kind {kind}")
     if sender == 0 or seq == 0:
@@ -126,7 +165,8 @@ class SampleFilter:
     lie in ``[-gamma_margin, t_f + gamma_margin]`` and ``gamma_dot`` in ``[0, max_gamma_dot]``.
     ``receiver``: when set (an agent's own id), a packet addressed to another receiver (``dest`` not 0
     and not ``receiver``) is rejected as ``wrong_dest`` and one claiming to come from ``receiver`` itself
-    as ``own_sender``.
+    as ``own_sender``.  ``packet_key``: when set, only authenticated (version 2) packets whose MAC
+    verifies are accepted (see the module docstring).
     """
 
     t_f: float
@@ -135,6 +175,7 @@ class SampleFilter:
     gamma_margin: float = 1.0
     max_gamma_dot: float = 10.0
     receiver: int | None = None
+    packet_key: bytes | None = None
     last: dict[int, Sample] = field(default_factory=dict)
     counts: Counter = field(default_factory=Counter)
 
@@ -142,7 +183,7 @@ class SampleFilter:
         """Apply every rule without changing any state or counter."""
         p: Packet | None = None
         try:
-            p = decode(data)
+            p = decode(data, self.packet_key)
             s = p.sample
             if key_sender is not None and s.sender != key_sender:
                 raise PacketError("sender_mismatch", f"sender {s.sender} on the key of {key_sender}")

@@ -10,6 +10,12 @@ Every zenoh session of etc-fleet (agents, gate, tools and tests) is opened throu
 
 Endpoints on other hosts are allowed only when the caller passes them explicitly (multi-host runs in
 network namespaces).
+
+Authentication (optional, :class:`ZenohAuth`): zenoh's user/password scheme, ``transport/auth/usrpwd``.
+A router given a ``dictionary_file`` (lines ``user:password``) accepts only sessions that prove one of its
+entries (a challenge-response at link establishment); a client with a wrong or no password cannot open
+its session (``zenoh.open`` raises "Unable to connect").  :func:`network.auth.FleetSecret` derives the
+fleet's user and password from its key file.
 """
 
 from __future__ import annotations
@@ -43,22 +49,16 @@ def parse_endpoint(endpoint: str, *, allow_non_loopback: bool = False) -> tuple[
             f"endpoint {endpoint!r}: expected PROTO/HOST:PORT, e.g. tcp/127.0.0.1:7447"
         ) from exc
     if proto not in ("tcp", "udp", "tls", "quic"):
-        raise EndpointError(
-            f"endpoint {endpoint!r}: protocol {proto!r} not one of tcp, udp, tls, quic"
-        )
+        raise EndpointError(f"endpoint {endpoint!r}: protocol {proto!r} not one of tcp, udp, tls, quic")
     if not 0 <= port <= 65535:
         raise EndpointError(f"endpoint {endpoint!r}: port {port} outside 0..65535")
     bare = host.strip("[]")
     try:
         addr = ipaddress.ip_address(bare)
     except ValueError as exc:
-        raise EndpointError(
-            f"endpoint {endpoint!r}: host must be an IP address, got {host!r}"
-        ) from exc
+        raise EndpointError(f"endpoint {endpoint!r}: host must be an IP address, got {host!r}") from exc
     if addr.is_unspecified:
-        raise EndpointError(
-            f"endpoint {endpoint!r}: wildcard address refused; name a loopback address"
-        )
+        raise EndpointError(f"endpoint {endpoint!r}: wildcard address refused; name a loopback address")
     if not allow_non_loopback and not addr.is_loopback:
         raise EndpointError(
             f"endpoint {endpoint!r}: {bare} is not a loopback address (127.0.0.0/8, ::1); "
@@ -75,14 +75,39 @@ def free_tcp_port(host: str = LOOPBACK_HOST) -> int:
 
 
 @dataclass(frozen=True)
+class ZenohAuth:
+    """zenoh usrpwd credentials; a router that checks others also needs ``dictionary_file``."""
+
+    user: str
+    password: str
+    dictionary_file: str | None = None
+
+    def validated(self, mode: str) -> ZenohAuth:
+        if not self.user or not self.password:
+            raise EndpointError("zenoh authentication needs a non-empty user and password")
+        if ":" in self.user or "\n" in self.user + self.password:
+            raise EndpointError("zenoh user must not contain ':' and neither may contain a newline")
+        if mode == "router" and self.dictionary_file is None:
+            raise EndpointError("a zenoh router with authentication needs a dictionary_file")
+        return self
+
+    def usrpwd(self) -> dict:
+        d = {"user": self.user, "password": self.password}
+        if self.dictionary_file is not None:
+            d["dictionary_file"] = str(self.dictionary_file)
+        return d
+
+
+@dataclass(frozen=True)
 class ZenohSettings:
-    """What a session needs: its mode and its explicit endpoints."""
+    """What a session needs: its mode, its explicit endpoints and, optionally, credentials."""
 
     mode: Mode = "client"
     listen: Sequence[str] = field(default_factory=tuple)
     connect: Sequence[str] = field(default_factory=tuple)
     allow_non_loopback: bool = False
     lease_ms: int = 3000
+    auth: ZenohAuth | None = None
 
     def validated(self) -> ZenohSettings:
         if self.mode not in ("router", "peer", "client"):
@@ -93,6 +118,8 @@ class ZenohSettings:
             raise EndpointError("a zenoh client needs at least one connect endpoint")
         if self.mode != "client" and not self.listen and not self.connect:
             raise EndpointError(f"a zenoh {self.mode} needs an explicit listen or connect endpoint")
+        if self.auth is not None:
+            self.auth.validated(self.mode)
         return self
 
 
@@ -110,6 +137,8 @@ def config_dict(settings: ZenohSettings) -> dict:
         "connect": {"endpoints": list(s.connect)},
         "transport": {"link": {"tx": {"lease": s.lease_ms}}},
     }
+    if s.auth is not None:
+        conf["transport"]["auth"] = {"usrpwd": s.auth.usrpwd()}
     return conf
 
 
