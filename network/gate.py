@@ -61,8 +61,9 @@ class Gate:
         self.scenario = scenario
         self.settings = settings
         self.keys = FleetKeys(scenario.fleet)
-        self.core = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
-        self.core._filter.packet_key = packet_key
+        self.core = GateCore(
+            scenario.schedule, scenario.network, scenario.t_f, scenario.ids, packet_key=packet_key
+        )
         self.latch = MissionLatch(scenario.fleet)
         self.log_dir = log_dir
         self.status_path = status_path

@@ -5,7 +5,8 @@ No I/O and no clock reads: every time is an argument (mission seconds).  The zen
 
 Rules, for a packet that arrives on key ``tx/<k>`` at gate mission time ``t_a``:
 
-1. Validation (:class:`network.packet.SampleFilter` with the gate's clock, ``t_a``): wire format, sender ==
+1. Validation (:class:`network.packet.SampleFilter` with the gate's clock, ``t_a``): wire format (and, with
+   a ``packet_key``, the MAC of an authenticated version 2 packet), sender ==
    ``k``, sender one of the fleet's ids, ``dest`` 0 or a fleet id other than the sender, stamps not ahead of
    ``t_a`` by more than ``max_future_s``, ranges, and no replay of an older sequence number.  A resend of the
    latest sample (same sample again) is forwarded; invalid packets are counted as ``rejected`` and
@@ -104,6 +105,7 @@ class GateCore:
     max_future_s: float = 0.5
     max_transit_s: float = 0.25
     max_skew_s: float = 0.05
+    packet_key: bytes | None = None  # the fleet's packet key: accept only authenticated (v2) packets
     counters: Counter = field(default_factory=Counter)
     edges: dict[tuple[int, int], Counter] = field(default_factory=dict)
     events: list[GateEvent] = field(default_factory=list)
@@ -111,7 +113,7 @@ class GateCore:
     def __post_init__(self) -> None:
         self.ids = tuple(sorted(int(i) for i in self.ids))
         self._idset = frozenset(self.ids)
-        self._filter = SampleFilter(t_f=self.t_f, max_future_s=self.max_future_s)
+        self._filter = SampleFilter(t_f=self.t_f, max_future_s=self.max_future_s, packet_key=self.packet_key)
         self._loss_rng = np.random.Generator(np.random.PCG64(self.spec.seed))
         self._jitter_rng = np.random.Generator(np.random.PCG64(self.spec.seed).jumped())
         graphs = getattr(self.schedule, "digraphs", None) or [self.schedule.digraph_of(0)]
