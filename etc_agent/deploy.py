@@ -1,0 +1,490 @@
+"""Per-host deployment files: what one host of a multi-host fleet runs, and the command lines for it.
+
+One TOML file per host (a vehicle's companion computer, the ground station, or a vehicle that also carries
+the router).  Format 1::
+
+    format = 1
+
+    [fleet]
+    scenario = "paper_5uav.toml"     # relative to this file's folder (or absolute)
+    name = "paper5"                  # optional; must equal the scenario's mission.fleet
+    speedup = 1.0                    # mission seconds per wall second (1 for real vehicles)
+
+    [zenoh]
+    mode = "client"                  # the agent's session: client (connect to a router) or peer
+    connect = ["tcp/10.0.0.1:7447"]  # router(s) (client) or the other peers' listen endpoints (peer)
+    listen = []                      # peer mode: this agent's own endpoint; gate: where the router listens
+    allow_non_loopback = true        # required for endpoints outside 127.0.0.0/8
+
+    [clock]
+    source = "ntp"                   # ntp | gps | system: what keeps this host's wall clock on UTC
+    max_offset_s = 0.05              # largest tolerable offset from the fleet's announcement (see below)
+
+    [security]                       # every field optional
+    zenoh_user = "uav3"
+    zenoh_password_file = "/etc/etc-fleet/uav3.password"
+    tls_root_ca = "/etc/etc-fleet/ca.pem"     # zenoh TLS (tls/ endpoints); cert + key for mutual TLS
+    tls_cert = "/etc/etc-fleet/uav3.pem"
+    tls_key = "/etc/etc-fleet/uav3.key"
+    mavlink_signing_key_file = "/etc/etc-fleet/uav3.mavkey"   # 32-byte MAVLink 2 signing key
+
+    [agent]                          # this host flies vehicle ``id``
+    id = 3
+    mavlink = "serial:/dev/ttyACM0:921600"   # or udpin:127.0.0.1:14550, tcp:127.0.0.1:5760
+    comm = "etc"                     # etc | periodic:HZ
+    rate_hz = 50.0
+    log_dir = "/var/log/etc-fleet"
+    origin = [47.397742, 8.545594, 488.0]    # optional: overrides the scenario's geodetic origin
+    dry_run = false                  # connect, check and plan, never arm
+
+    [gate]                           # this host runs the topology gate (the fleet's zenoh router)
+    connect = []                     # other routers to join (optional)
+    log_dir = "/var/log/etc-fleet/gate"
+    status = "/var/log/etc-fleet/gate/status.json"
+
+Mission clock.  Every process computes ``t = speedup * (wall - epoch)`` from its own wall clock, so the hosts'
+clocks must agree (NTP on the radio network, or GPS time / PPS on each vehicle).  Offset measurement: the
+announcement carries the operator's wall time of sending ``sent``; at receipt each agent logs
+``offset = time.time() - sent`` (:func:`clock_offset_problem` judges it).  That is the clock offset plus the
+one-way network delay, an upper bound on ``|offset|`` when the delay is small, and the agent refuses to fly
+(or warns, per deployment) when it exceeds ``clock.max_offset_s``.
+
+Validation collects every problem with the field's dotted path (:class:`DeployError`), like scenario files.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from etc_agent.agent_core import AgentCore
+from etc_agent.trigger import parse_comm
+from etc_agent.vehicle_link import Telemetry, mavlink_url
+from network.geo import LocalFrame
+from network.scenario import Scenario, ScenarioError, _Checker, load_scenario
+from network.zenoh_config import EndpointError, ZenohSettings
+
+FORMAT = 1
+CLOCK_SOURCES = ("ntp", "gps", "system")
+MODES = ("client", "peer")
+
+
+class DeployError(ValueError):
+    """Every problem of a deployment file, one per line, each naming its field."""
+
+    def __init__(self, path: str, problems: list[str]) -> None:
+        self.problems = problems
+        lines = "\n".join(f"  - {p}" for p in problems)
+        super().__init__(f"deployment {path}: {len(problems)} problem(s):\n{lines}")
+
+
+@dataclass(frozen=True)
+class ZenohPart:
+    mode: str = "client"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    allow_non_loopback: bool = False
+
+
+@dataclass(frozen=True)
+class ClockPart:
+    source: str = "ntp"
+    max_offset_s: float = 0.05
+
+
+@dataclass(frozen=True)
+class SecurityPart:
+    zenoh_user: str | None = None
+    zenoh_password_file: Path | None = None
+    tls_root_ca: Path | None = None
+    tls_cert: Path | None = None
+    tls_key: Path | None = None
+    mavlink_signing_key_file: Path | None = None
+
+
+@dataclass(frozen=True)
+class AgentPart:
+    id: int
+    mavlink: str
+    comm: str = "etc"
+    rate_hz: float = 50.0
+    log_dir: Path = Path(".")
+    origin: tuple[float, float, float] | None = None
+    dry_run: bool = False
+
+
+@dataclass(frozen=True)
+class GatePart:
+    connect: tuple[str, ...] = ()
+    log_dir: Path | None = None
+    status: Path | None = None
+
+
+@dataclass(frozen=True)
+class Deployment:
+    path: str
+    scenario_path: Path
+    scenario: Scenario
+    fleet: str
+    speedup: float
+    zenoh: ZenohPart
+    clock: ClockPart
+    security: SecurityPart
+    agent: AgentPart | None
+    gate: GatePart | None
+
+
+# -- reading ----------------------------------------------------------------------------------------
+def _string(c: _Checker, tbl: dict, key: str, where: str, required: bool = False) -> str | None:
+    if key not in tbl:
+        if required:
+            c.problems.append(f"{where}.{key}: missing (a string)")
+        return None
+    v = tbl[key]
+    if not isinstance(v, str) or not v:
+        c.bad(f"{where}.{key}", v, "expected a non-empty string")
+        return None
+    return v
+
+
+def _strings(c: _Checker, tbl: dict, key: str, where: str) -> tuple[str, ...]:
+    v = tbl.get(key, [])
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        c.bad(f"{where}.{key}", v, "expected a list of strings")
+        return ()
+    return tuple(v)
+
+
+def _bool(c: _Checker, tbl: dict, key: str, where: str) -> bool:
+    v = tbl.get(key, False)
+    if not isinstance(v, bool):
+        c.bad(f"{where}.{key}", v, "expected true or false")
+        return False
+    return v
+
+
+def _path(c: _Checker, tbl: dict, key: str, where: str, base: Path, must_exist: bool) -> Path | None:
+    s = _string(c, tbl, key, where)
+    if s is None:
+        return None
+    p = Path(s) if Path(s).is_absolute() else base / s
+    if must_exist and not p.is_file():
+        c.bad(f"{where}.{key}", s, f"no such file ({p})")
+    return p
+
+
+def _endpoints(c: _Checker, eps: tuple[str, ...], where: str, allow: bool) -> None:
+    for k, ep in enumerate(eps):
+        try:
+            ZenohSettings("peer", listen=(ep,), allow_non_loopback=allow).validated()
+        except EndpointError as exc:
+            c.problems.append(f"{where}[{k}]: {exc}")
+
+
+def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) -> Deployment:
+    """Validate a parsed deployment document (paths relative to ``base``); raises :class:`DeployError`."""
+    c = _Checker()
+    c.unknown(doc, {"format", "fleet", "zenoh", "clock", "security", "agent", "gate"}, "")
+    if doc.get("format") != FORMAT:
+        c.bad("format", doc.get("format"), f"expected {FORMAT}")
+    fl = c.table(doc, "fleet", "fleet")
+    c.unknown(fl, {"scenario", "name", "speedup"}, "fleet")
+    scenario_path = _path(c, fl, "scenario", "fleet", base, must_exist=True)
+    if "scenario" not in fl:
+        c.problems.append("fleet.scenario: missing (the scenario file every host of the fleet flies)")
+    speedup = c.number(fl, "speedup", "fleet", 1.0, lambda x: 0 < x <= 1000, "a number in (0, 1000]")
+    scenario = None
+    if scenario_path is not None and scenario_path.is_file():
+        try:
+            scenario = load_scenario(scenario_path)
+        except ScenarioError as exc:
+            c.problems.append(f"fleet.scenario: {exc}")
+    name = _string(c, fl, "name", "fleet")
+    if scenario is not None and name is not None and name != scenario.fleet:
+        c.bad("fleet.name", name, f"the scenario's fleet is {scenario.fleet!r}")
+
+    z = c.table(doc, "zenoh", "zenoh")
+    c.unknown(z, {"mode", "connect", "listen", "allow_non_loopback"}, "zenoh")
+    mode = z.get("mode", "client")
+    if mode not in MODES:
+        c.bad("zenoh.mode", mode, f"one of {', '.join(MODES)} (the gate is always a router)")
+    allow = _bool(c, z, "allow_non_loopback", "zenoh")
+    zp = ZenohPart(mode, _strings(c, z, "connect", "zenoh"), _strings(c, z, "listen", "zenoh"), allow)
+    _endpoints(c, zp.connect, "zenoh.connect", allow)
+    _endpoints(c, zp.listen, "zenoh.listen", allow)
+
+    ck = c.table(doc, "clock", "clock", required=False)
+    c.unknown(ck, {"source", "max_offset_s"}, "clock")
+    source = ck.get("source", "ntp")
+    if source not in CLOCK_SOURCES:
+        c.bad("clock.source", source, f"one of {', '.join(CLOCK_SOURCES)}")
+    max_off = c.number(ck, "max_offset_s", "clock", 0.05, lambda x: x > 0, "a time > 0 s")
+    clock = ClockPart(source, max_off)
+
+    se = c.table(doc, "security", "security", required=False)
+    sec_files = ("zenoh_password_file", "tls_root_ca", "tls_cert", "tls_key", "mavlink_signing_key_file")
+    c.unknown(se, {"zenoh_user", *sec_files}, "security")
+    files = {k: _path(c, se, k, "security", base, must_exist=True) for k in sec_files}
+    security = SecurityPart(zenoh_user=_string(c, se, "zenoh_user", "security"), **files)
+    if (security.zenoh_user is None) != (security.zenoh_password_file is None):
+        c.problems.append("security: zenoh_user and zenoh_password_file go together")
+    if (security.tls_cert is None) != (security.tls_key is None):
+        c.problems.append("security: tls_cert and tls_key go together (mutual TLS)")
+    uses_tls = any(ep.startswith("tls/") for ep in (*zp.connect, *zp.listen))
+    if uses_tls and security.tls_root_ca is None:
+        c.problems.append("security.tls_root_ca: missing (a tls/ endpoint needs the fleet's CA)")
+
+    agent = _agent(c, doc, scenario, base) if "agent" in doc else None
+    gate = _gate(c, doc, base, allow) if "gate" in doc else None
+    if agent is None and gate is None and not c.problems:
+        c.problems.append("this host runs nothing: add an [agent] or a [gate] table")
+    if agent is not None and not zp.connect:
+        c.problems.append("zenoh.connect: empty (an agent connects to the router or to its peers)")
+    if agent is not None and mode == "peer" and not zp.listen:
+        c.problems.append("zenoh.listen: empty (a peer-mode agent listens on an explicit endpoint)")
+    if gate is not None and not zp.listen:
+        c.problems.append("zenoh.listen: empty (the gate's router listens on an explicit endpoint)")
+    if c.problems:
+        raise DeployError(path, c.problems)
+    assert scenario is not None and scenario_path is not None
+    return Deployment(
+        path, scenario_path, scenario, scenario.fleet, speedup, zp, clock, security, agent, gate
+    )
+
+
+def _agent(c: _Checker, doc: dict, scenario: Scenario | None, base: Path) -> AgentPart | None:
+    a = c.table(doc, "agent", "agent")
+    c.unknown(a, {"id", "mavlink", "comm", "rate_hz", "log_dir", "origin", "dry_run"}, "agent")
+    vid = a.get("id")
+    if isinstance(vid, bool) or not isinstance(vid, int):
+        c.bad("agent.id", vid, "expected the vehicle's integer id in the scenario")
+        vid = None
+    elif scenario is not None and vid not in scenario.ids:
+        c.bad("agent.id", vid, f"the scenario's vehicles are {list(scenario.ids)}")
+    url = _string(c, a, "mavlink", "agent", required=True)
+    if url is not None:
+        try:
+            mavlink_url(url)
+        except ValueError as exc:
+            c.problems.append(f"agent.mavlink: {exc}")
+    comm = a.get("comm", "etc")
+    try:
+        parse_comm(comm, 0.03)
+    except (ValueError, TypeError, AttributeError):
+        c.bad("agent.comm", comm, "etc or periodic:HZ with HZ > 0")
+    rate = c.number(a, "rate_hz", "agent", 50.0, lambda x: 1 <= x <= 1000, "a rate in [1, 1000] Hz")
+    log_dir = a.get("log_dir", ".")
+    if not isinstance(log_dir, str):
+        c.bad("agent.log_dir", log_dir, "expected a folder path")
+        log_dir = "."
+    origin = None
+    if "origin" in a:
+        o = c.vector(a["origin"], "agent.origin")
+        if not (-90 <= o[0] <= 90 and -180 <= o[1] <= 180):
+            c.bad("agent.origin", a["origin"], "[lat deg in -90..90, lon deg in -180..180, alt m]")
+        origin = (float(o[0]), float(o[1]), float(o[2]))
+    dry = _bool(c, a, "dry_run", "agent")
+    if vid is None or url is None:
+        return None
+    return AgentPart(vid, url, comm, rate, base / log_dir, origin, dry)
+
+
+def _gate(c: _Checker, doc: dict, base: Path, allow: bool) -> GatePart:
+    g = c.table(doc, "gate", "gate")
+    c.unknown(g, {"connect", "log_dir", "status"}, "gate")
+    connect = _strings(c, g, "connect", "gate")
+    _endpoints(c, connect, "gate.connect", allow)
+    log_dir = _path(c, g, "log_dir", "gate", base, must_exist=False)
+    status = _path(c, g, "status", "gate", base, must_exist=False)
+    return GatePart(connect, log_dir, status)
+
+
+def load_deployment(path: str | Path) -> Deployment:
+    """Read and validate a deployment file (raises :class:`DeployError` naming every bad field)."""
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DeployError(str(p), [f"cannot read: {exc}"]) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise DeployError(str(p), [f"not valid TOML: {exc}"]) from None
+    return parse_deployment(doc, str(p), p.parent)
+
+
+# -- command lines ----------------------------------------------------------------------------------
+def _security_flags(d: Deployment) -> list[str]:
+    """Flags for security options, emitted only when set (not yet in etc-agent / etc-gate: see RUNBOOK)."""
+    s, out = d.security, []
+    for flag, v in (
+        ("--zenoh-user", s.zenoh_user),
+        ("--zenoh-password-file", s.zenoh_password_file),
+        ("--zenoh-tls-root-ca", s.tls_root_ca),
+        ("--zenoh-tls-cert", s.tls_cert),
+        ("--zenoh-tls-key", s.tls_key),
+    ):
+        if v is not None:
+            out += [flag, str(v)]
+    return out
+
+
+def to_agent_argv(d: Deployment) -> list[str]:
+    """The ``etc-agent`` arguments (without the program name) for this host's [agent]."""
+    if d.agent is None:
+        raise ValueError(f"deployment {d.path}: no [agent] table")
+    a, z = d.agent, d.zenoh
+    argv = ["--scenario", str(d.scenario_path), "--id", str(a.id), "--mavlink", a.mavlink]
+    for ep in z.connect:
+        argv += ["--zenoh", ep]
+    if z.allow_non_loopback:
+        argv.append("--allow-non-loopback")
+    argv += [
+        "--comm",
+        a.comm,
+        "--speedup",
+        repr(d.speedup),
+        "--rate",
+        repr(a.rate_hz),
+        "--log",
+        str(a.log_dir),
+    ]
+    if a.origin is not None:
+        argv += ["--origin", ",".join(repr(x) for x in a.origin)]
+    # Flags below are emitted only when set; etc-agent does not have them yet (see the report / RUNBOOK).
+    if z.mode != "client":
+        argv += ["--zenoh-mode", z.mode]
+        for ep in z.listen:
+            argv += ["--zenoh-listen", ep]
+    if d.clock.source != "ntp" or d.clock.max_offset_s != ClockPart().max_offset_s:
+        argv += ["--clock-max-offset", repr(d.clock.max_offset_s)]
+    argv += _security_flags(d)
+    if d.security.mavlink_signing_key_file is not None:
+        argv += ["--mavlink-signing-key", str(d.security.mavlink_signing_key_file)]
+    if a.dry_run:
+        argv.append("--dry-run")
+    return argv
+
+
+def to_gate_argv(d: Deployment) -> list[str]:
+    """The ``etc-gate`` arguments (without the program name) for this host's [gate]."""
+    if d.gate is None:
+        raise ValueError(f"deployment {d.path}: no [gate] table")
+    g = d.gate
+    argv = ["--scenario", str(d.scenario_path)]
+    for ep in d.zenoh.listen:
+        argv += ["--listen", ep]
+    for ep in g.connect:
+        argv += ["--connect", ep]
+    if d.zenoh.allow_non_loopback:
+        argv.append("--allow-non-loopback")
+    if g.log_dir is not None:
+        argv += ["--log", str(g.log_dir)]
+    if g.status is not None:
+        argv += ["--status", str(g.status)]
+    return argv + _security_flags(d)
+
+
+def operator_settings(d: Deployment) -> ZenohSettings:
+    """The zenoh session an operator on this host opens to watch and start the fleet."""
+    eps = d.zenoh.connect or d.zenoh.listen
+    return ZenohSettings("client", connect=eps, allow_non_loopback=d.zenoh.allow_non_loopback)
+
+
+# -- clock ------------------------------------------------------------------------------------------
+def clock_offset_problem(received_wall: float, sent_wall: float, max_offset_s: float) -> str | None:
+    """Judge ``offset = received_wall - sent_wall`` of a mission announcement (clock offset + one-way
+    delay): a problem when ``|offset| > max_offset_s``, else None."""
+    off = received_wall - sent_wall
+    if not math.isfinite(off) or abs(off) > max_offset_s:
+        return (
+            f"wall clock offset {off * 1e3:+.1f} ms from the operator's announcement exceeds "
+            f"{max_offset_s * 1e3:.0f} ms: check NTP / GPS time on this host"
+        )
+    return None
+
+
+# -- dry run: the checks before arming --------------------------------------------------------------
+@dataclass(frozen=True)
+class PreflightLimits:
+    heartbeat_max_age_s: float = 3.0
+    position_max_age_s: float = 1.0
+    max_origin_distance_m: float = 2000.0  # vehicle's EKF origin from the scenario's origin
+    max_transit_m: float = 300.0  # from where the vehicle is to its ready point
+    max_hover_speed_mps: float = 0.5  # on the ground / in hover before the agent takes over
+    max_planned_speed_mps: float = 15.0  # of the trajectory (ArduCopter WPNAV_SPEED / PX4 MPC_XY_VEL_MAX)
+
+
+MAV_STATE_CRITICAL = 5
+MAV_STATE_EMERGENCY = 6
+MAV_LANDED_STATE_IN_AIR = 2
+
+
+def preflight_checks(
+    tm: Telemetry,
+    scenario: Scenario,
+    vid: int,
+    now: float | None = None,
+    limits: PreflightLimits = PreflightLimits(),
+    origin: tuple[float, float, float] | None = None,
+) -> list[str]:
+    """The problems that forbid arming vehicle ``vid`` now (empty list: go), from its latest telemetry
+    (``now`` on the same ``time.monotonic`` scale as ``tm.*_at``; ``origin`` overrides the scenario's).
+
+    Checked: a fresh autopilot HEARTBEAT; not already armed, not in the air, not CRITICAL/EMERGENCY;
+    fresh LOCAL_POSITION_NED at rest; an EKF origin (GPS_GLOBAL_ORIGIN or HOME_POSITION) near the
+    scenario's origin; the ready point within reach; the planned speed within the limit."""
+    now = time.monotonic() if now is None else now
+    problems: list[str] = []
+    try:
+        scenario.vehicle(vid)
+    except KeyError as exc:
+        return [str(exc.args[0])]
+    if tm.heartbeat_at <= 0 or now - tm.heartbeat_at > limits.heartbeat_max_age_s:
+        problems.append(f"no autopilot HEARTBEAT in the last {limits.heartbeat_max_age_s:.0f} s")
+    if tm.armed:
+        problems.append("the vehicle is already armed: the agent arms it itself (is another GCS flying it?)")
+    if tm.landed_state == MAV_LANDED_STATE_IN_AIR:
+        problems.append("the vehicle reports it is in the air: start from the ground")
+    if tm.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
+        problems.append(f"autopilot system status {tm.system_status} (CRITICAL / EMERGENCY)")
+    fresh = tm.pos_ned is not None and now - tm.pos_at <= limits.position_max_age_s
+    if not fresh:
+        problems.append(
+            "no fresh LOCAL_POSITION_NED (streams not set, or no EKF position: check GPS and the EKF)"
+        )
+    elif tm.vel_ned is not None and float(np.linalg.norm(tm.vel_ned)) > limits.max_hover_speed_mps:
+        problems.append(f"the vehicle moves at {float(np.linalg.norm(tm.vel_ned)):.1f} m/s before arming")
+    geo = tm.origin or tm.home
+    if geo is None:
+        problems.append("no GPS_GLOBAL_ORIGIN / HOME_POSITION: the EKF origin is not set (no GPS fix?)")
+    core = AgentCore(scenario, vid)
+    if geo is not None:
+        frame = LocalFrame.from_geodetic(*geo, origin or scenario.origin)
+        d0 = float(np.linalg.norm(frame.origin_enu[:2]))
+        if d0 > limits.max_origin_distance_m:
+            problems.append(
+                f"the vehicle's EKF origin is {d0:.0f} m from the scenario's origin "
+                f"(> {limits.max_origin_distance_m:.0f} m): wrong scenario, origin or GPS"
+            )
+        elif fresh:
+            here = frame.position_to_enu(tm.pos_ned)
+            transit = float(np.linalg.norm(core.runup.ready_point - here))
+            if transit > limits.max_transit_m:
+                problems.append(
+                    f"the ready point is {transit:.0f} m away (> {limits.max_transit_m:.0f} m): "
+                    "move the vehicle to its start"
+                )
+    ts = np.linspace(0.0, scenario.t_f, 201)
+    vmax = max(float(np.linalg.norm(core.vel_path(t))) for t in ts) * max(
+        p for _, p in scenario.coordination.pace
+    )
+    if vmax > limits.max_planned_speed_mps:
+        problems.append(
+            f"the trajectory needs {vmax:.1f} m/s > {limits.max_planned_speed_mps:.1f} m/s allowed "
+            "(raise WPNAV_SPEED / MPC_XY_VEL_MAX and the limit, or replan)"
+        )
+    return problems

@@ -1,0 +1,168 @@
+"""A multi-host lab on one machine: Linux network namespaces joined by veth pairs and a bridge.
+
+Layout (``tag`` makes the names unique per run, e.g. the test process's pid)::
+
+    ns <tag>br   : bridge br0 (no address), lo up; one veth end ``v<k>`` per host, enslaved to br0
+    ns <tag>h<k> : eth0 (the veth's other end) with 10.77.0.<k>/24, lo up
+
+Every link is created *inside* a namespace (``ip -n BR link add vK type veth peer name eth0 netns HOST``),
+so nothing, neither a link nor an address, ever appears in the machine's own (root) namespace, and the
+10.77.0.0/24 addresses exist only inside the lab.  Processes run in a host with ``ip netns exec NS argv``
+(which execs ``argv``: the pid returned is the program's).  :meth:`Lab.close` ends the processes it started
+(by pid: SIGTERM to their process group, SIGKILL after a grace period) and deletes every namespace it
+added, which destroys their veths; it runs even when creation failed half-way.
+
+:func:`lab_unavailable` says why a lab cannot be built here (not root, no ``ip``, ``ip netns add`` refused),
+for a clear ``pytest.skip``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+SUBNET = "10.77.0"
+PREFIX_LEN = 24
+
+
+class LabError(RuntimeError):
+    """A namespace command failed; the message has the command and its stderr."""
+
+
+def _ip(*args: str) -> None:
+    r = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=20)
+    if r.returncode != 0:
+        raise LabError(f"ip {' '.join(args)}: {r.stderr.strip() or f'exit {r.returncode}'}")
+
+
+def lab_unavailable() -> str | None:
+    """Why namespaces cannot be used here, or None when they can (tries to add and delete one)."""
+    if os.geteuid() != 0:
+        return "network namespaces need root (CI runs as root)"
+    if shutil.which("ip") is None:
+        return "no `ip` command (iproute2) on this machine"
+    probe = f"etcprobe{os.getpid()}"
+    try:
+        _ip("netns", "add", probe)
+    except (LabError, OSError, subprocess.TimeoutExpired) as exc:
+        return f"`ip netns add` refused here: {exc}"
+    with contextlib.suppress(LabError, OSError, subprocess.TimeoutExpired):
+        _ip("netns", "del", probe)
+    return None
+
+
+@dataclass
+class Host:
+    ns: str
+    addr: str
+
+
+@dataclass
+class Lab:
+    """``with Lab(["ground", "v1", "v2"], tag=str(os.getpid())) as lab: lab.popen("v1", argv, log)``.
+
+    Host k (1-based, in the order given) gets address ``10.77.0.k``."""
+
+    names: list[str]
+    tag: str = field(default_factory=lambda: str(os.getpid()))
+    hosts: dict[str, Host] = field(default_factory=dict)
+    procs: list[subprocess.Popen] = field(default_factory=list)
+    _added: list[str] = field(default_factory=list)
+
+    @property
+    def bridge_ns(self) -> str:
+        return f"etc{self.tag}br"
+
+    def addr(self, name: str) -> str:
+        return self.hosts[name].addr
+
+    def __enter__(self) -> Lab:
+        try:
+            self._build()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _add_ns(self, ns: str) -> None:
+        _ip("netns", "add", ns)
+        self._added.append(ns)
+        _ip("-n", ns, "link", "set", "lo", "up")
+
+    def _build(self) -> None:
+        br = self.bridge_ns
+        self._add_ns(br)
+        _ip("-n", br, "link", "add", "br0", "type", "bridge")
+        _ip("-n", br, "link", "set", "br0", "up")
+        for k, name in enumerate(self.names, start=1):
+            ns, addr = f"etc{self.tag}h{k}", f"{SUBNET}.{k}"
+            self._add_ns(ns)
+            _ip("-n", br, "link", "add", f"v{k}", "type", "veth", "peer", "name", "eth0", "netns", ns)
+            _ip("-n", br, "link", "set", f"v{k}", "master", "br0", "up")
+            _ip("-n", ns, "addr", "add", f"{addr}/{PREFIX_LEN}", "dev", "eth0")
+            _ip("-n", ns, "link", "set", "eth0", "up")
+            self.hosts[name] = Host(ns, addr)
+
+    def popen(self, name: str, argv: list[str], log: Path) -> subprocess.Popen:
+        """Start ``argv`` in host ``name`` (its own process group), stdout and stderr to ``log``."""
+        log.parent.mkdir(parents=True, exist_ok=True)
+        with log.open("wb") as f:
+            p = subprocess.Popen(
+                ["ip", "netns", "exec", self.hosts[name].ns, *argv],
+                stdout=f,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
+        self.procs.append(p)
+        return p
+
+    def python(self, name: str, module: str, args: list[str], log: Path) -> subprocess.Popen:
+        """``python -u -m module args`` in host ``name`` (this interpreter, this working directory)."""
+        return self.popen(name, [sys.executable, "-u", "-m", module, *args], log)
+
+    def stop(self, p: subprocess.Popen, grace_s: float = 5.0) -> int:
+        """SIGTERM the process group of ``p``, SIGKILL after ``grace_s``; returns its exit code."""
+        if p.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
+            try:
+                p.wait(grace_s)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        return p.returncode
+
+    def close(self) -> None:
+        for p in self.procs:
+            self.stop(p)
+        for ns in reversed(self._added):
+            with contextlib.suppress(LabError, OSError, subprocess.TimeoutExpired):
+                _ip("netns", "del", ns)
+        self._added.clear()
+
+
+def wait_line(log: Path, prefix: str, proc: subprocess.Popen, timeout_s: float) -> str:
+    """The rest of the first line of ``log`` starting with ``prefix`` (raises LabError on exit/timeout)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        for line in log.read_text(errors="replace").splitlines():
+            if line.startswith(prefix):
+                return line[len(prefix) :].strip()
+        if proc.poll() is not None:
+            raise LabError(
+                f"{log.name}: exited {proc.returncode} before {prefix!r}: {log.read_text()[-500:]}"
+            )
+        time.sleep(0.05)
+    raise LabError(f"{log.name}: no {prefix!r} line within {timeout_s:.0f} s")
