@@ -56,11 +56,19 @@ def trigger_for(scenario: Scenario, comm: str) -> Trigger:
     return parse_comm(comm, th.c1, th.c2, th.lambda_h)
 
 
-def coordinator_config(scenario: Scenario, vid: int, trigger: Trigger) -> CoordinatorConfig:
+def coordinator_config(
+    scenario: Scenario, vid: int, trigger: Trigger, refresh_s: float = 0.0
+) -> CoordinatorConfig:
     co = scenario.coordination
     est = EstimatorModel(co.b, Pace.of(co.pace, co.gamma0), scenario.t_f, co.regulation_k)
     return CoordinatorConfig(
-        vid, Gains(co.a, co.b, co.eta), est, trigger, gamma0=co.gamma0, gamma_dot0=co.gamma_dot0
+        vid,
+        Gains(co.a, co.b, co.eta),
+        est,
+        trigger,
+        gamma0=co.gamma0,
+        gamma_dot0=co.gamma_dot0,
+        refresh_s=refresh_s,
     )
 
 
@@ -74,6 +82,7 @@ class AgentCore:
         comm: str = "etc",
         max_future_s: float = 0.5,
         runup_accel: float = 2.0,
+        refresh_s: float = 0.0,
     ):
         self.scenario = scenario
         self.vid = vid
@@ -81,7 +90,7 @@ class AgentCore:
         self.vel_path = self.path.derivative(1)
         self.acc_path = self.path.derivative(2)
         self.coord = Coordinator(
-            coordinator_config(scenario, vid, trigger_for(scenario, comm)),
+            coordinator_config(scenario, vid, trigger_for(scenario, comm), refresh_s),
             scenario.schedule,
             self.path,
             self.vel_path,

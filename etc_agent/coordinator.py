@@ -18,7 +18,11 @@ What it implements (paper, Section IV; DESIGN.md "points the paper leaves open")
 * ``gamma`` is kept nondecreasing and in ``[0, t_f]`` (``gamma' >= 0``; at ``t_f`` it stops);
 * the latest sample is sent when it is taken to every active out-neighbour, and to any other
   out-neighbour as soon as its edge becomes active (one resend per activation window, until one is sent
-  with the edge still active ``edge_guard_s`` later); only the latest sample is ever sent.
+  with the edge still active ``edge_guard_s`` later); only the latest sample is ever sent;
+* robust mode (``refresh_s > 0``, beyond the paper): when the latest sample was last offered to an
+  out-neighbour i more than ``refresh_s`` ago and the edge (i, me) is active, it is resent to i (one
+  packet per refresh), so a receiver that lost it (gate loss, a partition, a restart) has it again within
+  about ``refresh_s`` of the edge being usable.  ``refresh_s = 0`` is the paper's rule.
 """
 
 from __future__ import annotations
@@ -68,6 +72,7 @@ class CoordinatorConfig:
     substep_s: float = 0.005
     event_tol_s: float = 1e-6
     edge_guard_s: float = 0.005
+    refresh_s: float = 0.0
 
 
 @dataclass
@@ -101,6 +106,7 @@ class Coordinator:
         self._owed: set[int] = set()
         self._fresh = False
         self._offered_window: dict[int, int] = {}
+        self._offered_at: dict[int, float] = {}  # when the latest sample was last offered to i
         self._meas = Measurement(0.0, tuple(pd(cfg.gamma0)), (0.0, 0.0, 0.0))
 
     # -- inputs -----------------------------------------------------------------------------------
@@ -130,12 +136,20 @@ class Coordinator:
         return self.gamma >= self.cfg.estimator.t_f
 
     def next_deadline(self) -> float:
-        """The next instant the shell must call :meth:`advance` for a resend on an edge that activates."""
+        """The next instant the shell must call :meth:`advance` for a resend on an edge that activates
+        (or for a refresh that falls due)."""
         best = math.inf
+        me = self.cfg.vid
         for i in self._owed:
-            ta = self.schedule.next_activation(i, self.cfg.vid, self.t)
+            ta = self.schedule.next_activation(i, me, self.t)
             if ta is not None and self._offered_window.get(i) != self.schedule.index_at(ta):
                 best = min(best, ta)
+        if self._refreshing():
+            for i in self.out_candidates:
+                due = max(self.t, self._offered_at.get(i, -math.inf) + self.cfg.refresh_s)
+                ta = self.schedule.next_activation(i, me, due)
+                if ta is not None:
+                    best = min(best, ta)
         return best
 
     # -- the step ---------------------------------------------------------------------------------
@@ -236,9 +250,28 @@ class Coordinator:
         self._owed = set(self.out_candidates)
         self._fresh = True
         self._offered_window.clear()
+        self._offered_at.clear()
         return self.own
 
+    def _refreshing(self) -> bool:
+        # the plan's sample (seq 0) is known to every receiver: nothing to refresh before the first event
+        return self.cfg.refresh_s > 0.0 and self.own.seq > 0 and not self.arrived
+
     def _transmissions(self, t_send: float) -> list[Transmission]:
+        txs = self._owed_transmissions(t_send)
+        for tx in txs:
+            for i in self.out_candidates if tx.dest == 0 else (tx.dest,):
+                if self.schedule.active(i, self.cfg.vid, t_send):
+                    self._offered_at[i] = t_send
+        if self._refreshing():
+            for i in self.out_candidates:
+                stale = t_send - self._offered_at.get(i, -math.inf) > self.cfg.refresh_s - 1e-9
+                if stale and self.schedule.active(i, self.cfg.vid, t_send):
+                    txs.append(Transmission(self.own, t_send, i, Kind.RESEND))
+                    self._offered_at[i] = t_send
+        return txs
+
+    def _owed_transmissions(self, t_send: float) -> list[Transmission]:
         if not self._owed:
             return []
         sched, me, guard = self.schedule, self.cfg.vid, self.cfg.edge_guard_s

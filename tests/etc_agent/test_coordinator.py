@@ -121,3 +121,29 @@ def test_arrival_regulation_brings_the_fleet_to_t_f():
     assert abs(reg["mean_arrival_minus_tf_s"]) < 0.010
     assert reg["arrival_spread_s"] <= plain["arrival_spread_s"] + 0.005
     assert sum(reg["events"]) <= 1.5 * sum(plain["events"])
+
+
+def test_refresh_resends_the_latest_sample_on_each_out_edge_every_refresh_period(lines):
+    """Robust mode: from a sender's first event on, each out-neighbour gets the sender's latest sample
+    at least every refresh_s (plus the wait for its edge, at most one digraph period), never an older one;
+    refresh_s = 0 is the paper's rule (no periodic resends)."""
+    from etc_agent.agent_core import AgentCore
+
+    refresh, period = 0.3, 0.09
+    agents = {v.id: AgentCore(lines, v.id, refresh_s=refresh) for v in lines.vehicles}
+    run = run_inprocess(lines, prescribed_vehicles(lines), agents=agents, t_end=6.0, keep_samples=True)
+    plain = run_inprocess(lines, prescribed_vehicles(lines), t_end=6.0)
+    by_edge: dict[tuple[int, int], list] = {}
+    for e in run.gate.events:
+        if e.outcome == "delivered":
+            by_edge.setdefault((e.sender, e.dest), []).append(e)
+    assert len(by_edge) == 6
+    for (j, _i), evs in by_edge.items():
+        t_last = max(s.t_k for s in run.samples[j])
+        ts = np.array([e.t_arrival for e in evs if e.t_arrival <= 6.0 - refresh - period])
+        assert np.all(np.diff(ts) <= refresh + period + 0.011), (j, np.diff(ts).max())
+        seqs = [e.seq for e in evs]
+        assert seqs == sorted(seqs)
+        assert t_last <= 6.0
+    assert run.summary["transmissions"] - plain.summary["transmissions"] > 6 * 3.0 / (refresh + period)
+    assert run.summary["events"] == plain.summary["events"]
