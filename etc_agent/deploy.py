@@ -18,7 +18,7 @@ the router).  Format 1::
 
     [clock]
     source = "ntp"                   # ntp | gps | system: what keeps this host's wall clock on UTC
-    max_offset_s = 0.05              # largest tolerable offset from the fleet's announcement (see below)
+    max_offset_s = 0.05              # optional: largest tolerable offset from the announcement (see below)
 
     [security]                       # every field optional
     zenoh_user = "uav3"
@@ -94,7 +94,7 @@ class ZenohPart:
 @dataclass(frozen=True)
 class ClockPart:
     source: str = "ntp"
-    max_offset_s: float = 0.05
+    max_offset_s: float | None = None  # None: the agent's default
 
 
 @dataclass(frozen=True)
@@ -223,7 +223,9 @@ def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) 
     source = ck.get("source", "ntp")
     if source not in CLOCK_SOURCES:
         c.bad("clock.source", source, f"one of {', '.join(CLOCK_SOURCES)}")
-    max_off = c.number(ck, "max_offset_s", "clock", 0.05, lambda x: x > 0, "a time > 0 s")
+    max_off = None
+    if "max_offset_s" in ck:
+        max_off = c.number(ck, "max_offset_s", "clock", None, lambda x: x > 0, "a time > 0 s")
     clock = ClockPart(source, max_off)
 
     se = c.table(doc, "security", "security", required=False)
@@ -359,7 +361,7 @@ def to_agent_argv(d: Deployment) -> list[str]:
         argv += ["--zenoh-mode", z.mode]
         for ep in z.listen:
             argv += ["--zenoh-listen", ep]
-    if d.clock.source != "ntp" or d.clock.max_offset_s != ClockPart().max_offset_s:
+    if d.clock.max_offset_s is not None:
         argv += ["--clock-max-offset", repr(d.clock.max_offset_s)]
     argv += _security_flags(d)
     if d.security.mavlink_signing_key_file is not None:
@@ -395,14 +397,25 @@ def operator_settings(d: Deployment) -> ZenohSettings:
 
 
 # -- clock ------------------------------------------------------------------------------------------
-def clock_offset_problem(received_wall: float, sent_wall: float, max_offset_s: float) -> str | None:
+DEFAULT_MAX_OFFSET_S = 0.05
+_CLOCK_ADVICE = {
+    "ntp": "check the NTP sync of this host (chronyc tracking)",
+    "gps": "check the GPS time / PPS sync of this host",
+    "system": "this host's clock is not synchronised: use NTP or GPS time",
+}
+
+
+def clock_offset_problem(
+    received_wall: float, sent_wall: float, clock: ClockPart = ClockPart()
+) -> str | None:
     """Judge ``offset = received_wall - sent_wall`` of a mission announcement (clock offset + one-way
-    delay): a problem when ``|offset| > max_offset_s``, else None."""
+    delay): a problem when ``|offset| > clock.max_offset_s`` (default 50 ms), else None."""
+    limit = DEFAULT_MAX_OFFSET_S if clock.max_offset_s is None else clock.max_offset_s
     off = received_wall - sent_wall
-    if not math.isfinite(off) or abs(off) > max_offset_s:
+    if not math.isfinite(off) or abs(off) > limit:
         return (
             f"wall clock offset {off * 1e3:+.1f} ms from the operator's announcement exceeds "
-            f"{max_offset_s * 1e3:.0f} ms: check NTP / GPS time on this host"
+            f"{limit * 1e3:.0f} ms ({clock.source} clock): {_CLOCK_ADVICE[clock.source]}"
         )
     return None
 

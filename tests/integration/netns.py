@@ -28,6 +28,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import tomli_w
+
+from etc_agent.deploy import load_deployment, to_agent_argv, to_gate_argv
+from etc_agent.fleet import _die_with_parent, summarize_run
+from network.scenario import Scenario, load_scenario
+
 SUBNET = "10.77.0"
 PREFIX_LEN = 24
 
@@ -122,6 +128,7 @@ class Lab:
                 stdout=f,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
+                preexec_fn=_die_with_parent,
                 start_new_session=True,
             )
         self.procs.append(p)
@@ -166,3 +173,97 @@ def wait_line(log: Path, prefix: str, proc: subprocess.Popen, timeout_s: float) 
             )
         time.sleep(0.05)
     raise LabError(f"{log.name}: no {prefix!r} line within {timeout_s:.0f} s")
+
+
+# -- a fleet across the lab's hosts -----------------------------------------------------------------
+ZENOH_PORT = 7447
+MAVLINK_PORT = 5760  # every vehicle host has its own port space: each SITL takes ArduPilot's first port
+
+
+def _write_toml(path: Path, doc: dict) -> Path:
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    return path
+
+
+def write_deployments(out: Path, sc_path: Path, sc: Scenario, ground_addr: str, speedup: float) -> dict:
+    """One deployment file per host (etc_agent/deploy.py): ``ground`` (gate + operator) and ``v<id>``."""
+    ep = f"tcp/{ground_addr}:{ZENOH_PORT}"
+    fleet = {"scenario": str(sc_path), "name": sc.fleet, "speedup": speedup}
+    files = {
+        "ground": _write_toml(
+            out / "deploy_ground.toml",
+            {
+                "format": 1,
+                "fleet": fleet,
+                "zenoh": {"listen": [ep], "allow_non_loopback": True},
+                "gate": {"log_dir": str(out / "gate"), "status": str(out / "gate" / "status.json")},
+            },
+        )
+    }
+    for vid in sc.ids:
+        files[f"v{vid}"] = _write_toml(
+            out / f"deploy_v{vid}.toml",
+            {
+                "format": 1,
+                "fleet": fleet,
+                "zenoh": {"connect": [ep], "allow_non_loopback": True},
+                "agent": {"id": vid, "mavlink": f"tcp:127.0.0.1:{MAVLINK_PORT}", "log_dir": str(out)},
+            },
+        )
+    return files
+
+
+def fly_across(scenario: Path, out: Path, speedup: float = 2.0, ekf_delay: float = 2.0) -> dict:
+    """The mission of ``scenario`` with the gate and the operator on host ``ground`` and each vehicle
+    (``sitl-vehicle`` + ``etc-agent``) on a host of its own, every process started from its host's
+    deployment file; returns the run's summary (etc_agent.fleet.summarize_run) with ``operator_exit``,
+    ``exit_codes`` and ``failures``.  The run folder ``out`` has the layout of an ``etc-fleet run``."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "logs").mkdir(exist_ok=True)
+    sc_path = out / "scenario.toml"
+    shutil.copyfile(scenario, sc_path)
+    sc = load_scenario(sc_path)
+    failures: list[str] = []
+    codes: dict[str, int | None] = {}
+    op_code = None
+    with Lab(["ground", *[f"v{vid}" for vid in sc.ids]]) as lab:
+        files = write_deployments(out, sc_path, sc, lab.addr("ground"), speedup)
+        deps = {name: load_deployment(f) for name, f in files.items()}
+        logs = out / "logs"
+        gate = lab.python("ground", "network.gate_cli", to_gate_argv(deps["ground"]), logs / "gate.log")
+        wait_line(logs / "gate.log", "READY", gate, 30.0)
+        sitl = {}
+        for vid in sc.ids:
+            args = ["--scenario", str(sc_path), "--id", str(vid), "--port", str(MAVLINK_PORT)]
+            args += ["--speedup", repr(speedup), "--ekf-delay", repr(ekf_delay)]
+            args += ["--tlog", str(out / f"vehicle_{vid}.tlog")]
+            log = logs / f"vehicle_{vid}.log"
+            sitl[vid] = lab.python(f"v{vid}", "sitl_vehicle.cli", args, log)
+        for vid, p in sitl.items():
+            wait_line(logs / f"vehicle_{vid}.log", "READY", p, 30.0)
+        agents = {
+            vid: lab.python(
+                f"v{vid}", "etc_agent.agent_cli", to_agent_argv(deps[f"v{vid}"]), logs / f"agent_{vid}.log"
+            )
+            for vid in sc.ids
+        }
+        op_args = ["start", "--deploy", str(files["ground"]), "--ready-timeout", "150", "--wait"]
+        op = lab.python("ground", "etc_agent.operator_cli", op_args, logs / "operator.log")
+        try:
+            op_code = op.wait(timeout=150 + (sc.t_f + 40.0) / speedup)
+        except subprocess.TimeoutExpired:
+            failures.append("the operator did not finish")
+        deadline = time.monotonic() + 20.0
+        for vid, p in agents.items():
+            try:
+                codes[f"agent_{vid}"] = p.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                failures.append(f"agent {vid} still running after the mission")
+        codes["gate"] = lab.stop(gate)
+        codes.update({f"vehicle_{vid}": lab.stop(p) for vid, p in sitl.items()})
+        codes["operator"] = op_code
+    if op_code != 0:
+        failures.append(f"operator exit {op_code}: {(logs / 'operator.log').read_text()[-800:]}")
+    failures += [f"{name} exit {c}" for name, c in codes.items() if name.startswith("agent_") and c != 0]
+    extra = {"mode": "namespaces", "speedup": speedup, "failures": failures, "exit_codes": codes}
+    return summarize_run(out, sc, extra)
