@@ -6,10 +6,23 @@ frames from :class:`network.geo.LocalFrame`; waiting times are given in wall sec
 converts mission-time timeouts with the speedup).
 
 URLs: ``tcp:HOST:PORT``, ``udpin:HOST:PORT`` (listen), ``udpout:HOST:PORT``, ``serial:/dev/ttyX:BAUD``.
+
+Bad input is dropped and counted in ``counters``, never raised and never let into the telemetry:
+undecodable bytes (``bad_data``), messages of an unknown id (``unknown``), messages of another system
+than the autopilot's (``other_system``), COMMAND_ACKs addressed to another system (``ack_not_for_us``),
+LOCAL_POSITION_NED with a non-finite value (``non_finite``) or beyond ``MAX_POSITION_M`` /
+``MAX_SPEED_MS`` (``implausible``), origins / homes outside the globe (``implausible``).  So no NaN
+position ever reaches the coordinator.
+
+Signing (``signing_key``, 32 bytes, :func:`network.auth.read_key_file`): every message sent is signed
+(MAVLink 2 signing) and every message received must carry a valid signature with that key and a fresh
+timestamp; the rest is counted ``bad_signature`` and dropped (a forged message does not advance the
+stream's timestamp: :func:`network.auth.harden_mavlink_signing`).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from collections import Counter, deque
@@ -21,6 +34,7 @@ import numpy as np  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from etc_agent.flight_modes import AutopilotKind, autopilot_kind  # noqa: E402
+from network.auth import harden_mavlink_signing  # noqa: E402
 
 MAV_COMP_ID_AUTOPILOT1 = 1
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
@@ -39,6 +53,9 @@ MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_TEMPORARILY_REJECTED = 1
 MAV_RESULT_FAILED = 4
 MAV_STATE_ACTIVE = 4
+#: Telemetry beyond these is not believed (metres from the local origin, metres per second).
+MAX_POSITION_M = 1e5
+MAX_SPEED_MS = 150.0
 
 #: Telemetry the agent asks for (message id: rate in Hz of the vehicle's time).
 STREAMS = {
@@ -98,8 +115,17 @@ class Telemetry:
 class VehicleLink:
     """``with VehicleLink(url, sysid_hint) as v: v.connect(...); v.poll(); v.send_setpoint(...)``."""
 
-    def __init__(self, url: str, source_system: int = 245, log_statustext: bool = True) -> None:
+    def __init__(
+        self,
+        url: str,
+        source_system: int = 245,
+        log_statustext: bool = True,
+        signing_key: bytes | None = None,
+    ) -> None:
+        if signing_key is not None and len(signing_key) != 32:
+            raise ValueError(f"MAVLink signing key: {len(signing_key)} bytes, expected 32")
         self.url = url
+        self.signing_key = signing_key
         self.device, self.baud = mavlink_url(url)
         self.source_system = source_system
         self.conn = None
@@ -128,6 +154,10 @@ class VehicleLink:
             self.conn = mavutil.mavlink_connection(self.device, **kwargs)
         except OSError as exc:
             raise LinkError(f"cannot open the vehicle link {self.url}: {exc}") from exc
+        if self.signing_key is not None:
+            self.conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+            self.conn.first_byte = False  # no protocol auto-switch: it would replace the signed codec
+            harden_mavlink_signing(self.conn.mav)
 
     def close(self) -> None:
         if self.conn is not None:
@@ -145,7 +175,7 @@ class VehicleLink:
         while True:
             try:
                 msg = self.conn.recv_match(blocking=False)
-            except (OSError, ValueError) as exc:  # a reset socket or an undecodable frame
+            except Exception as exc:  # a reset socket, an undecodable frame: never let it out
                 self.counters["rx_errors"] += 1
                 self.counters[f"rx_error_{type(exc).__name__}"] += 1
                 return n
@@ -157,7 +187,11 @@ class VehicleLink:
     def _take(self, msg) -> None:
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
-            self.counters["bad_data"] += 1
+            bad_sig = "signature" in str(getattr(msg, "reason", ""))
+            self.counters["bad_signature" if bad_sig else "bad_data"] += 1
+            return
+        if mtype.startswith("UNKNOWN_"):
+            self.counters["unknown"] += 1
             return
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
         now = time.monotonic()
@@ -177,17 +211,30 @@ class VehicleLink:
             self.tm.base_mode, self.tm.custom_mode = msg.base_mode, msg.custom_mode
             self.tm.system_status = msg.system_status
         elif mtype == "LOCAL_POSITION_NED":
-            self.tm.pos_ned = np.array([msg.x, msg.y, msg.z])
-            self.tm.vel_ned = np.array([msg.vx, msg.vy, msg.vz])
-            self.tm.pos_at = now
-        elif mtype == "GPS_GLOBAL_ORIGIN":
-            self.tm.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
-        elif mtype == "HOME_POSITION":
-            self.tm.home = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+            pos, vel = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+            if not all(math.isfinite(v) for v in (*pos, *vel)):
+                self.counters["non_finite"] += 1
+            elif max(map(abs, pos)) > MAX_POSITION_M or max(map(abs, vel)) > MAX_SPEED_MS:
+                self.counters["implausible"] += 1
+            else:
+                self.tm.pos_ned = np.array(pos, dtype=float)
+                self.tm.vel_ned = np.array(vel, dtype=float)
+                self.tm.pos_at = now
+        elif mtype in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
+            geo = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
+            if abs(geo[0]) > 90.0 or abs(geo[1]) > 180.0:
+                self.counters["implausible"] += 1
+            elif mtype == "HOME_POSITION":
+                self.tm.home = geo
+            else:
+                self.tm.origin = geo
         elif mtype == "EXTENDED_SYS_STATE":
             self.tm.landed_state = msg.landed_state
         elif mtype == "COMMAND_ACK":
-            self.acks[msg.command] = msg.result
+            if getattr(msg, "target_system", 0) not in (0, self.source_system):
+                self.counters["ack_not_for_us"] += 1
+            else:
+                self.acks[msg.command] = msg.result
         elif mtype == "STATUSTEXT":
             self.statustext.append(msg.text)
 
