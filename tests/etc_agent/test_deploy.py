@@ -1,0 +1,231 @@
+"""Deployment files: validation naming each field, the etc-agent / etc-gate command lines, the clock
+offset rule and the preflight (dry-run) checks on telemetry."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from etc_agent.agent_cli import build_parser
+from etc_agent.agent_core import AgentCore
+from etc_agent.deploy import (
+    ClockPart,
+    DeployError,
+    clock_offset_problem,
+    load_deployment,
+    operator_settings,
+    preflight_checks,
+    to_agent_argv,
+    to_gate_argv,
+)
+from etc_agent.vehicle_link import Telemetry
+from network.gate_cli import parse_args as gate_args
+from network.geo import LocalFrame
+from network.scenario import load_scenario
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml"
+
+VEHICLE = f"""
+format = 1
+[fleet]
+scenario = "{PAPER}"
+name = "paper5"
+[zenoh]
+connect = ["tcp/10.0.0.1:7447"]
+allow_non_loopback = true
+[agent]
+id = 3
+mavlink = "serial:/dev/ttyACM0:921600"
+log_dir = "logs"
+origin = [47.4, 8.5, 488.0]
+"""
+
+GROUND = f"""
+format = 1
+[fleet]
+scenario = "{PAPER}"
+speedup = 2.0
+[zenoh]
+listen = ["tcp/10.0.0.1:7447"]
+allow_non_loopback = true
+[gate]
+log_dir = "gate"
+status = "gate/status.json"
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "host.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_a_vehicle_host_gives_an_etc_agent_command_line_it_accepts(tmp_path):
+    d = load_deployment(write(tmp_path, VEHICLE))
+    argv = to_agent_argv(d)
+    args = build_parser().parse_args(argv)  # every flag emitted for this file exists today
+    assert (args.id, args.mavlink, args.zenoh, args.allow_non_loopback) == (
+        3,
+        "serial:/dev/ttyACM0:921600",
+        "tcp/10.0.0.1:7447",
+        True,
+    )
+    assert args.scenario == str(PAPER) and args.log == str(tmp_path / "logs")  # relative to the file
+    assert args.origin == (47.4, 8.5, 488.0) and args.speedup == 1.0 and args.comm == "etc"
+    with pytest.raises(ValueError, match="no \\[gate\\]"):
+        to_gate_argv(d)
+
+
+def test_a_ground_host_gives_an_etc_gate_command_line_and_an_operator_session(tmp_path):
+    d = load_deployment(write(tmp_path, GROUND))
+    args = gate_args(to_gate_argv(d))
+    assert args.listen == ["tcp/10.0.0.1:7447"] and args.allow_non_loopback
+    assert args.log == tmp_path / "gate" and args.status == tmp_path / "gate" / "status.json"
+    s = operator_settings(d)
+    assert (s.mode, tuple(s.connect), s.allow_non_loopback) == ("client", ("tcp/10.0.0.1:7447",), True)
+    assert d.speedup == 2.0 and d.fleet == "paper5"
+
+
+def test_options_without_a_flag_today_are_emitted_only_when_set(tmp_path):
+    key = write(tmp_path, "k" * 32, "sign.key")
+    pw = write(tmp_path, "secret", "pw")
+    extra = (
+        f'[security]\nzenoh_user = "uav3"\nzenoh_password_file = "{pw}"\n'
+        f'mavlink_signing_key_file = "{key}"\n[clock]\nmax_offset_s = 0.02\n[agent]'
+    )
+    peer = 'mode = "peer"\nconnect = ["tcp/10.0.0.2:7447"]\nlisten = ["tcp/10.0.0.3:7447"]'
+    text = VEHICLE.replace("[agent]", extra).replace('connect = ["tcp/10.0.0.1:7447"]', peer)
+    argv = to_agent_argv(load_deployment(write(tmp_path, text + "dry_run = true\n")))
+    tail = argv[argv.index("--zenoh-mode") :]
+    assert tail == [
+        "--zenoh-mode", "peer", "--zenoh-listen", "tcp/10.0.0.3:7447",
+        "--clock-max-offset", "0.02",
+        "--zenoh-user", "uav3", "--zenoh-password-file", str(pw),
+        "--mavlink-signing-key", str(key),
+        "--dry-run",
+    ]  # fmt: skip
+    plain = to_agent_argv(load_deployment(write(tmp_path, VEHICLE)))
+    assert not any(a in plain for a in ("--zenoh-mode", "--dry-run", "--zenoh-user", "--clock-max-offset"))
+
+
+def test_every_bad_field_is_named(tmp_path):
+    bad = """
+format = 2
+color = "red"
+[fleet]
+scenario = "nowhere.toml"
+speedup = -1
+[zenoh]
+mode = "router"
+connect = ["tcp/10.0.0.1:7447", "tcp/0.0.0.0:1"]
+[clock]
+source = "sundial"
+[security]
+tls_cert = "missing.pem"
+[agent]
+id = "three"
+mavlink = "com3"
+comm = "sometimes"
+rate_hz = 0
+"""
+    with pytest.raises(DeployError) as ei:
+        load_deployment(write(tmp_path, bad))
+    text = "\n".join(ei.value.problems)
+    for needle in (
+        "format = 2",
+        "color: unknown field",
+        "fleet.scenario = 'nowhere.toml': no such file",
+        "fleet.speedup = -1",
+        "zenoh.mode = 'router'",
+        "zenoh.connect[0]: endpoint 'tcp/10.0.0.1:7447': 10.0.0.1 is not a loopback address",
+        "zenoh.connect[1]: endpoint 'tcp/0.0.0.0:1': wildcard address refused",
+        "clock.source = 'sundial'",
+        "security.tls_cert = 'missing.pem': no such file",
+        "security: tls_cert and tls_key go together",
+        "agent.id = 'three'",
+        "agent.mavlink: --mavlink 'com3'",
+        "agent.comm = 'sometimes'",
+        "agent.rate_hz = 0",
+    ):
+        assert needle in text, (needle, text)
+
+
+def test_wrong_vehicle_fleet_name_and_missing_tables_are_named(tmp_path):
+    text = VEHICLE.replace("id = 3", "id = 9").replace('name = "paper5"', 'name = "other"')
+    with pytest.raises(DeployError) as ei:
+        load_deployment(write(tmp_path, text))
+    assert "agent.id = 9: the scenario's vehicles are [1, 2, 3, 4, 5]" in ei.value.problems
+    assert "fleet.name = 'other': the scenario's fleet is 'paper5'" in ei.value.problems
+    with pytest.raises(DeployError, match="this host runs nothing"):
+        load_deployment(write(tmp_path, VEHICLE.split("[agent]")[0]))
+    with pytest.raises(DeployError, match="zenoh.listen: empty"):
+        load_deployment(write(tmp_path, GROUND.replace('listen = ["tcp/10.0.0.1:7447"]', "")))
+    with pytest.raises(DeployError, match="not valid TOML"):
+        load_deployment(write(tmp_path, "format = = 1"))
+    with pytest.raises(DeployError, match="tls_root_ca: missing"):
+        load_deployment(write(tmp_path, VEHICLE.replace("tcp/10.0.0.1", "tls/10.0.0.1")))
+
+
+def test_the_clock_offset_rule():
+    assert clock_offset_problem(100.010, 100.0) is None
+    msg = clock_offset_problem(100.2, 100.0, ClockPart("gps", 0.1))
+    assert msg is not None and "+200.0 ms" in msg and "exceeds 100 ms" in msg and "GPS" in msg
+    assert clock_offset_problem(99.9, 100.0) is not None  # a clock behind is as bad as one ahead
+    assert clock_offset_problem(float("nan"), 100.0) is not None
+
+
+# -- preflight --------------------------------------------------------------------------------------
+SC = load_scenario(PAPER)
+
+
+def good_telemetry(vid: int = 3, now: float = 1000.0) -> Telemetry:
+    """A vehicle on the ground right under its ready point, EKF origin at the scenario's origin."""
+    ready = AgentCore(SC, vid).runup.ready_point
+    frame = LocalFrame.from_geodetic(*SC.origin, SC.origin)
+    ned = frame.position_to_ned(np.array([ready[0], ready[1], 0.0]))
+    return Telemetry(
+        heartbeat_at=now - 0.5,
+        last_rx_at=now,
+        system_status=3,
+        pos_ned=ned,
+        vel_ned=np.zeros(3),
+        pos_at=now - 0.05,
+        origin=tuple(SC.origin),
+        landed_state=1,
+    )
+
+
+def test_preflight_passes_a_good_vehicle_and_names_each_problem():
+    now = 1000.0
+    assert preflight_checks(good_telemetry(), SC, 3, now=now) == []
+    cases = {
+        "no autopilot HEARTBEAT": dict(heartbeat_at=now - 10),
+        "already armed": dict(base_mode=128),
+        "in the air": dict(landed_state=2),
+        "CRITICAL / EMERGENCY": dict(system_status=5),
+        "no fresh LOCAL_POSITION_NED": dict(pos_at=now - 5),
+        "moves at 2.0 m/s": dict(vel_ned=np.array([2.0, 0.0, 0.0])),
+        "the EKF origin is not set": dict(origin=None, home=None),
+        "m from the scenario's origin": dict(origin=(47.5, 8.545594, 488.0)),
+        "the ready point is": dict(pos_ned=good_telemetry().pos_ned + np.array([500.0, 0.0, 0.0])),
+    }
+    for needle, change in cases.items():
+        tm = good_telemetry()
+        for k, v in change.items():
+            setattr(tm, k, v)
+        problems = preflight_checks(tm, SC, 3, now=now)
+        assert len(problems) == 1 and needle in problems[0], (needle, problems)
+
+
+def test_preflight_checks_the_plan_and_the_vehicle_id():
+    from etc_agent.deploy import PreflightLimits
+
+    problems = preflight_checks(
+        good_telemetry(), SC, 3, now=1000.0, limits=PreflightLimits(max_planned_speed_mps=5)
+    )
+    assert len(problems) == 1 and "the trajectory needs 7." in problems[0]
+    assert "no vehicle 9" in preflight_checks(good_telemetry(), SC, 9, now=1000.0)[0]
+    assert preflight_checks(good_telemetry(now=time.monotonic()), SC, 3) == []  # default now: monotonic
