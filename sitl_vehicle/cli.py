@@ -3,6 +3,7 @@
     sitl-vehicle --instance I [--personality ardupilot|px4] [--speedup K] [--epoch WALL_S]
                  [--home LAT,LON,ALT | --home-enu E,N,U --origin LAT,LON,ALT | --scenario FILE --id N]
                  [--port P] [--udp PORT] [--sysid S] [--ekf-delay S] [--tlog PATH] [--status PATH]
+                 [--signing-key-file PATH]
 
 TCP server on 127.0.0.1:5760+10*I (``--port`` overrides; 0 picks a free port).  Prints
 ``READY tcp:127.0.0.1:PORT`` once listening, and at exit one ``EXIT {...}`` JSON line with the achieved
@@ -10,6 +11,9 @@ real-time factor and the counters.  SIGTERM/SIGINT exit cleanly (tlog flushed).
 
 With ``--scenario``: home = the vehicle's trajectory start + initial_offset, projected to the ground
 (ENU z = 0) and converted with the scenario origin; system id = the vehicle id; wind from the scenario.
+
+With ``--signing-key-file`` (32 bytes, raw or 64 hex digits): MAVLink 2 signing; unsigned or wrongly
+signed commands are ignored and counted (``rejected_commands``, ``signature_rejected`` in the counters).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import time
 
 import numpy as np
 
+from network.auth import read_key_file
 from network.geo import enu_to_geodetic
 from sitl_vehicle.autopilot import Autopilot, AutopilotConfig, FlightStack
 from sitl_vehicle.controller import ControllerLimits
@@ -68,6 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tlog", default=None, help="write a MAVLink telemetry log (both directions)")
     p.add_argument("--status", default=None, help="JSON status file, rewritten every second")
     p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    p.add_argument(
+        "--signing-key-file", default=None, help="MAVLink 2 signing key: sign, and refuse unsigned commands"
+    )
     return p
 
 
@@ -128,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         vehicle = Vehicle(wind=wind, limits=controller_limits(params))
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))
         stack = FlightStack(vehicle, autopilot)
-        node = MavlinkNode(stack, params, home, sysid)
+        key = read_key_file(args.signing_key_file) if args.signing_key_file else None
+        node = MavlinkNode(stack, params, home, sysid, signing_key=key)
         node.on_param_set = lambda _name: setattr(
             vehicle.controller, "limits", controller_limits(params, vehicle.controller.limits)
         )

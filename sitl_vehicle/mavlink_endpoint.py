@@ -14,6 +14,13 @@ settings -> encoded bytes out (collected in ``outbuf``).  Rules:
 * TIMESYNC with tc1 = 0 is answered with tc1 = our simulated time in ns and the sender's ts1;
 * PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET -> PARAM_VALUE (a rejected set answers the
   unchanged value; an unknown name gets no answer, as on ArduPilot).
+* signing (``signing_key``, 32 bytes): every message sent is signed (MAVLink 2 signing, timestamps from
+  the wall clock), and a received message is handled only if its signature verifies with the key and its
+  timestamp is fresh for its stream; the only unsigned ones let in are HEARTBEAT and RADIO_STATUS, as
+  ArduPilot lets RADIO_STATUS in.  The rest are dropped: ``signature_rejected`` counts them all,
+  ``rejected_commands`` those that would command the vehicle (COMMAND_LONG/INT, SET_MODE,
+  SET_POSITION_TARGET_*, PARAM_SET, ...), and a forged message cannot advance a stream's timestamp
+  (:func:`network.auth.harden_mavlink_signing`).
 
 ``Endpoint`` (the shell): TCP server on 127.0.0.1 (one client at a time, the next one is accepted after a
 disconnect), optional UDP peer on 127.0.0.1, the fixed-step simulation loop paced by the mission clock
@@ -36,6 +43,7 @@ from dataclasses import asdict, dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from network.auth import harden_mavlink_signing
 from network.geo import enu_to_ned as _enu_to_ned
 from network.geo import geodetic_to_enu
 from sitl_vehicle.autopilot import ACCEPTED, DENIED, FAILED, UNSUPPORTED, FlightStack, TargetOutcome
@@ -55,6 +63,19 @@ CMD_REQUEST_MESSAGE, CMD_REQUEST_AUTOPILOT_CAPABILITIES = 512, 520
 DEFAULT_STREAM_HZ = 4.0  # SET_MESSAGE_INTERVAL with interval 0 ("default rate") on a message without one
 MAX_STREAM_HZ = 400.0
 OUTBUF_LIMIT = 1 << 20  # bytes queued for a slow client before further output is dropped
+SIGNING_EPOCH = 1420070400  # MAVLink 2 signing timestamps: 10 us units since 2015-01-01 (Unix seconds)
+UNSIGNED_ALLOWED = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_RADIO_STATUS})
+COMMANDING = frozenset(
+    {
+        M.MAVLINK_MSG_ID_COMMAND_LONG,
+        M.MAVLINK_MSG_ID_COMMAND_INT,
+        M.MAVLINK_MSG_ID_SET_MODE,
+        M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+        M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT,
+        M.MAVLINK_MSG_ID_PARAM_SET,
+        M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+    }
+)
 
 
 class _Sink:
@@ -70,7 +91,14 @@ class _Sink:
 class MavlinkNode:
     """The vehicle's MAVLink protocol engine (no sockets, no clocks: time is ``stack.t``)."""
 
-    def __init__(self, stack: FlightStack, params: ParamTable, home: Home, sysid: int) -> None:
+    def __init__(
+        self,
+        stack: FlightStack,
+        params: ParamTable,
+        home: Home,
+        sysid: int,
+        signing_key: bytes | None = None,
+    ) -> None:
         self.stack = stack
         self.autopilot = stack.autopilot
         self.params = params
@@ -79,6 +107,14 @@ class MavlinkNode:
         self.sink = _Sink()
         self.mav = mavlink.MAVLink(self.sink, srcSystem=sysid, srcComponent=1)
         self.mav.robust_parsing = True
+        if signing_key is not None:
+            if len(signing_key) != 32:
+                raise ValueError(f"MAVLink signing key: {len(signing_key)} bytes, expected 32")
+            sg = self.mav.signing
+            sg.secret_key, sg.sign_outgoing = signing_key, True
+            sg.allow_unsigned_callback = self._allow_unsigned
+            sg.timestamp = int((max(time.time(), SIGNING_EPOCH) - SIGNING_EPOCH) * 1e5)
+            harden_mavlink_signing(self.mav)
         self.telemetry = Telemetry(self.mav, stack, home, uid=0x5E11_0000 + sysid)
         self.streams = StreamSchedule()
         self.counters: dict[str, int] = {}
@@ -91,6 +127,14 @@ class MavlinkNode:
                 self.streams.set_rate(msg_id, hz, 0.0)
 
     # ------------------------------------------------------------------------------------ plumbing
+    def _allow_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
+        """pymavlink's question for a message without a valid signature: let it in?"""
+        if msg_id in UNSIGNED_ALLOWED:
+            return True
+        if msg_id in COMMANDING:
+            self.count("rejected_commands")
+        return False
+
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
 
@@ -118,7 +162,7 @@ class MavlinkNode:
 
     def handle(self, msg: mavlink.MAVLink_message) -> None:
         if isinstance(msg, M.MAVLink_bad_data):
-            self.count("bad_data")
+            self.count("signature_rejected" if "signature" in str(msg.reason) else "bad_data")
             return
         if isinstance(msg, M.MAVLink_unknown):
             self.count("unknown_msgs")
