@@ -52,6 +52,25 @@ def _de_casteljau_split(q: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray
     return left, right
 
 
+#: Scalar evaluation inside the interval uses the Taylor form about its middle up to this degree (two
+#: numpy operations instead of five; its rounding error, ~1e-13 of the control points' scale at degree 10,
+#: grows with the degree, so higher degrees keep the Bernstein form).  The end points stay exact.
+TAYLOR_MAX_DEGREE = 16
+
+
+def _taylor_coefficients(p: np.ndarray) -> np.ndarray:
+    """``T`` with ``p(s) = sum_j T_j (s - 1/2)^j`` for the normalised curve with control points ``p``:
+    ``T_j = p^(j)(1/2) / j! = C(m, j) sum_k B_k^(m-j)(1/2) (Delta^j P)_k`` (the derivative rule)."""
+    m = p.shape[0] - 1
+    rows = []
+    d, scale = p, 1.0
+    for j in range(m + 1):
+        rows.append(scale * (bernstein_basis(m - j, 0.5) @ d)[0])
+        scale *= (m - j) / (j + 1)
+        d = np.diff(d, axis=0)
+    return np.array(rows)
+
+
 class Bezier:
     """A Bezier curve ``p: [t0, t1] -> R^d`` (see the module docstring for the formulas).
 
@@ -59,7 +78,7 @@ class Bezier:
     ``[t0, t1]`` extrapolates the polynomial; the bounds hold on ``[t0, t1]`` only.
     """
 
-    __slots__ = ("_p", "t0", "t1", "_inv_dt", "_comb", "_k", "_mk")
+    __slots__ = ("_p", "t0", "t1", "_inv_dt", "_comb", "_k", "_mk", "_taylor")
 
     def __init__(self, control_points: np.ndarray, t0: float = 0.0, t1: float = 1.0) -> None:
         p = np.array(control_points, dtype=float)
@@ -80,6 +99,7 @@ class Bezier:
         self._k = np.arange(m + 1, dtype=float)
         self._mk = m - self._k
         self._comb = comb(m, self._k)
+        self._taylor: np.ndarray | None = None
 
     # -- basic properties --------------------------------------------------------------------------
     @property
@@ -104,8 +124,14 @@ class Bezier:
     # -- evaluation --------------------------------------------------------------------------------
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """``p(t)``: shape ``(d,)`` for a scalar ``t``, ``(len(t), d)`` for a vector of times."""
-        if np.ndim(t) == 0:
+        if isinstance(t, float | int) or np.ndim(t) == 0:
             s = (float(t) - self.t0) * self._inv_dt
+            if s == 0.0 or s == 1.0:  # the end points exactly, as the Bernstein form gives them
+                return self._p[0 if s == 0.0 else -1].copy()
+            if self._mk.shape[0] <= TAYLOR_MAX_DEGREE + 1:
+                if self._taylor is None:
+                    self._taylor = _taylor_coefficients(self._p)
+                return np.dot((s - 0.5) ** self._k, self._taylor)
             return (self._comb * s**self._k * (1.0 - s) ** self._mk) @ self._p
         s = (np.asarray(t, dtype=float) - self.t0) * self._inv_dt
         return bernstein_basis(self.degree, s) @ self._p

@@ -51,6 +51,8 @@ class Pace:
         object.__setattr__(self, "_refs", tuple(refs))
 
     def piece(self, t: float) -> int:
+        if len(self.starts) == 1:
+            return 0
         return max(0, bisect.bisect_right(self.starts, t) - 1)
 
     def value(self, t: float) -> float:
@@ -108,17 +110,38 @@ class EstimatorModel:
 
     def desired_pace(self, t: float, gamma: float) -> float:
         """gd'_i(t) = gd'(t) + k (gamma_ref(t) - gamma_i): the paper's gd' when k = 0."""
+        if self.k == 0.0:
+            return self.pace.value(t)
         return self.pace.value(t) + self.k * (self.pace.reference(t) - gamma)
 
     def propagate(self, s: Sample, t: float) -> tuple[float, float]:
         """(ghat(t), ghat'(t)) from sample ``s``; ``t >= s.t_k`` (earlier t returns the sample)."""
-        if t <= s.t_k:
+        t0 = s.t_k
+        if t <= t0:
             return s.gamma, s.gamma_dot
         pace = self.pace
-        t0 = s.t_k
-        z = s.gamma - pace.reference(t0)
-        w = s.gamma_dot - pace.value(t0)
-        c = pace.value(t0)  # the pace of the piece being integrated
+        k0 = pace.piece(t0)
+        start, c, ref = pace.starts[k0], pace.values[k0], pace._refs[k0]  # type: ignore[attr-defined]
+        z = s.gamma - (ref + c * (t0 - start))
+        w = s.gamma_dot - c
+        if k0 + 1 == len(pace.starts) or pace.starts[k0 + 1] >= t:  # one piece: no pace change inside
+            if self.k == 0.0:  # exp(M s) = [[1, (1 - e)/b], [0, e]], e = exp(-b s)
+                e = math.exp(-self.b * (t - t0))
+                z, w = z + (1.0 - e) / self.b * w, e * w
+            else:
+                m00, m01, m10, m11 = _expm2(self.b, self.k, t - t0)
+                z, w = m00 * z + m01 * w, m10 * z + m11 * w
+            g = z + pace.reference(t)
+            gd = w + c
+        else:
+            g, gd = self._propagate_pieces(z, w, c, t0, t)
+        if g >= self.t_f:
+            return self.t_f, 0.0
+        return g, gd
+
+    def _propagate_pieces(self, z: float, w: float, c: float, t0: float, t: float) -> tuple[float, float]:
+        """(ghat, ghat') at ``t`` from (z, w) at ``t0`` across the pace changes in (t0, t)."""
+        pace = self.pace
         for tb in (*pace.breaks_between(t0, t), t):
             m00, m01, m10, m11 = _expm2(self.b, self.k, tb - t0)
             z, w = m00 * z + m01 * w, m10 * z + m11 * w
@@ -127,8 +150,4 @@ class EstimatorModel:
                 w += c - c_new
                 c = c_new
             t0 = tb
-        g = z + pace.reference(t)
-        gd = w + c
-        if g >= self.t_f:
-            return self.t_f, 0.0
-        return g, gd
+        return z + pace.reference(t), w + c

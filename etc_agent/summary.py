@@ -31,8 +31,8 @@ class Trace:
         self.t.append(t)
         self.gamma.append(gamma)
         self.gamma_dot.append(gamma_dot)
-        self.position.append(tuple(float(x) for x in position))
-        self.e_pf.append(tuple(float(x) for x in e_pf))
+        self.position.append(tuple(map(float, position)))
+        self.e_pf.append(tuple(map(float, e_pf)))
 
 
 def _on_grid(traces: list[Trace], grid: np.ndarray, attr: str) -> np.ndarray:

@@ -219,3 +219,14 @@ def test_mismatched_curves_and_bad_arguments_are_refused():
         a.derivative(-1)
     with pytest.raises(ValueError):
         certified_min_norm(a, tol=0.0)
+
+
+@pytest.mark.parametrize("degree", [0, 1, 3, 10, 16, 20])
+def test_scalar_evaluation_agrees_with_the_bernstein_form_and_keeps_end_points_exact(degree):
+    rng = np.random.default_rng(degree)
+    c = Bezier(rng.normal(scale=100.0, size=(degree + 1, 3)), 2.0, 23.1)
+    ts = np.linspace(1.0, 24.0, 301)  # inside, and extrapolated a little
+    dense = c(ts)  # the vectorised Bernstein form
+    scalar = np.array([c(float(t)) for t in ts])
+    np.testing.assert_allclose(scalar, dense, atol=1e-9 * (1 + np.abs(dense).max()))
+    assert np.array_equal(c(2.0), c.control_points[0]) and np.array_equal(c(23.1), c.control_points[-1])
