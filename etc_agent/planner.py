@@ -12,12 +12,17 @@ subject to
 
 - separation at sample times: ``|p_i(t_k) - p_j(t_k)| >= d_min + margin`` (sampled, refined below);
 - speed and acceleration on the hull: every control point of ``p_i'`` has norm ``<= v_max`` and every
-  control point of ``p_i''`` norm ``<= a_max`` (sufficient by the convex-hull property).
+  control point of ``p_i''`` norm ``<= a_max`` (sufficient by the convex-hull property);
+- climb and descent on the hull: the z component of every control point of ``p_i'`` lies in
+  ``[-descent_max, climb_max]`` (linear in the control points; by the convex-hull property it bounds the
+  vertical speed ``v_z(t)`` for all t, conservatively).  Real autopilots cap the vertical speed below the
+  horizontal one (ArduCopter GUIDED: WPNAV_SPEED_UP = 2.5 m/s, WPNAV_SPEED_DN = 1.5 m/s; PX4:
+  MPC_Z_VEL_MAX_UP = 3 m/s, MPC_Z_VEL_MAX_DN = 1.5 m/s); a trajectory beyond the cap is not followed.
 
 The result is then VERIFIED with certified bounds (:mod:`etc_agent.bezier`): the branch-and-bound minimum
-distance of every pair, and the branch-and-bound maximum of ``|p'|`` and ``|p''|``.  When the separation
-check fails, the instants where it fails join the sample set and the margin grows; after a few such
-refinements the degree is elevated by two.
+distance of every pair, and the branch-and-bound maximum of ``|p'|``, ``|p''|``, ``v_z`` and ``-v_z``.
+When the separation check fails, the instants where it fails join the sample set and the margin grows;
+after a few such refinements the degree is elevated by two.
 
 For large fleets :func:`lattice_mission` builds separated trajectories without optimisation (exchanges in
 pairs on a lattice, see its docstring); they go through the same verification.
@@ -37,6 +42,9 @@ from scipy.optimize import minimize
 from scipy.special import comb
 
 from etc_agent.bezier import Bezier, Bound, certified_max_norm, certified_min_distance
+
+MAX_CLIMB = 2.5  # m/s, ArduCopter WPNAV_SPEED_UP (PX4 MPC_Z_VEL_MAX_UP is 3 m/s)
+MAX_DESCENT = 1.3  # m/s, below WPNAV_SPEED_DN = MPC_Z_VEL_MAX_DN = 1.5 m/s: headroom for the autopilot
 
 
 class PlanningError(RuntimeError):
@@ -59,6 +67,8 @@ class PlanSpec:
     min_separation: float = 10.0
     max_speed: float = 12.0
     max_accel: float = 4.0
+    max_climb: float = MAX_CLIMB
+    max_descent: float = MAX_DESCENT
     degree: int = 10
     samples: int = 64
     margin: float = 0.3
@@ -78,10 +88,16 @@ class PlanSpec:
             elif not np.all(np.isfinite(a)):
                 problems.append(f"{name} must be finite")
             object.__setattr__(self, name, a)
-        for name in ("t_f", "min_separation", "max_speed", "max_accel", "tol"):
+        for name in ("t_f", "min_separation", "max_speed", "max_accel", "max_climb", "max_descent", "tol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 problems.append(f"{name} must be finite and > 0, got {v}")
+        for name in ("v_start", "v_end"):
+            vz = np.asarray(getattr(self, name), dtype=float)
+            if not problems and np.any((vz[:, 2] > self.max_climb) | (vz[:, 2] < -self.max_descent)):
+                problems.append(
+                    f"{name} has a vertical component outside [-{self.max_descent}, {self.max_climb}] m/s"
+                )
         if self.degree < 6:
             problems.append(f"degree must be >= 6 (six control points are fixed), got {self.degree}")
         if self.samples < 2:
@@ -102,7 +118,10 @@ class Verification:
     closest_pair: tuple[int, int]  # vehicle ids (1-based)
     max_speed: Bound  # over all vehicles
     max_accel: Bound
-    limits: tuple[float, float, float]  # (min_separation, max_speed, max_accel) required
+    max_climb: Bound  # max of v_z over all vehicles
+    max_descent: Bound  # max of -v_z over all vehicles
+    vertical_vehicles: tuple[int, int]  # vehicle ids (1-based) of the fastest climb and descent
+    limits: tuple[float, float, float, float, float]  # min_separation, speed, accel, climb, descent
     failures: tuple[str, ...]
     failing_times: tuple[float, ...] = field(default=(), repr=False)
 
@@ -111,13 +130,19 @@ class Verification:
         return not self.failures
 
     def summary(self) -> str:
-        d, v, a = self.limits
+        d, v, a, up, dn = self.limits
         i, j = self.closest_pair
+        ku, kd = self.vertical_vehicles
+        c, s = self.max_climb, self.max_descent
         lines = [
             f"min separation  in [{self.min_separation.lower:.4f}, {self.min_separation.upper:.4f}] m "
             f"(pair {i}-{j} at t = {self.min_separation.t_at:.3f} s; required >= {d})",
             f"max speed       in [{self.max_speed.lower:.4f}, {self.max_speed.upper:.4f}] m/s (limit {v})",
             f"max accel       in [{self.max_accel.lower:.4f}, {self.max_accel.upper:.4f}] m/s^2 (limit {a})",
+            f"max climb       in [{c.lower:.4f}, {c.upper:.4f}] m/s (vehicle {ku} at t = {c.t_at:.3f} s; "
+            f"limit {up})",
+            f"max descent     in [{s.lower:.4f}, {s.upper:.4f}] m/s (vehicle {kd} at t = {s.t_at:.3f} s; "
+            f"limit {dn})",
             "verified: " + ("yes" if self.ok else "NO: " + "; ".join(self.failures)),
         ]
         return "\n".join(lines)
@@ -143,8 +168,11 @@ def verify(
     max_speed: float,
     max_accel: float,
     tol: float = 1e-3,
+    max_climb: float = MAX_CLIMB,
+    max_descent: float = MAX_DESCENT,
 ) -> Verification:
-    """Certified separation of every pair and certified maxima of speed and acceleration."""
+    """Certified separation of every pair and certified maxima of speed, acceleration, climb and descent
+    (the vertical speed ``v_z`` up and down; a horizontal curve climbs and descends at 0 m/s)."""
     failures: list[str] = []
     failing: list[float] = []
     best = Bound(math.inf, math.inf, 0.0)
@@ -162,11 +190,46 @@ def verify(
         failures.append(f"speed may reach {speed.upper:.4f} m/s > {max_speed}")
     if accel.upper > max_accel:
         failures.append(f"acceleration may reach {accel.upper:.4f} m/s^2 > {max_accel}")
+    vz = [c.derivative(1).control_points[:, 2] for c in curves]
+    climb, k_up = _worst_signed_max([Bezier(q, c.t0, c.t1) for q, c in zip(vz, curves, strict=True)], tol)
+    descent, k_dn = _worst_signed_max([Bezier(-q, c.t0, c.t1) for q, c in zip(vz, curves, strict=True)], tol)
+    if climb.upper > max_climb:
+        failures.append(f"vehicle {k_up} may climb at {climb.upper:.4f} m/s > {max_climb}")
+    if descent.upper > max_descent:
+        failures.append(f"vehicle {k_dn} may descend at {descent.upper:.4f} m/s > {max_descent}")
     if len(curves) < 2:
         best = Bound(math.inf, math.inf, 0.0)
+    limits = (min_separation, max_speed, max_accel, max_climb, max_descent)
     return Verification(
-        best, pair, speed, accel, (min_separation, max_speed, max_accel), tuple(failures), tuple(failing)
+        best, pair, speed, accel, climb, descent, (k_up, k_dn), limits, tuple(failures), tuple(failing)
     )
+
+
+def certified_max_value(curve: Bezier, tol: float = 1e-3) -> Bound:
+    """Enclose ``max_t q(t)`` of a scalar curve ``q`` within ``tol``: the certified max norm of
+    ``q + c`` minus ``c``, with ``c = 1 - min_k Q_k`` so that ``q + c >= 1 > 0`` on the hull (then
+    ``|q + c| = q + c``); ``t_at`` attains ``lower``."""
+    if curve.dim != 1:
+        raise ValueError(f"certified_max_value needs a scalar curve, got dimension {curve.dim}")
+    c = 1.0 - float(curve.control_points.min())
+    b = certified_max_norm(Bezier(curve.control_points + c, curve.t0, curve.t1), tol)
+    return Bound(b.lower - c, b.upper - c, b.t_at)
+
+
+def _worst_signed_max(curves: Sequence[Bezier], tol: float) -> tuple[Bound, int]:
+    """The largest certified max over the scalar ``curves`` and the 1-based index of the curve holding
+    it (curves whose hull maximum is below the best lower bound so far are skipped)."""
+    best, k_best = Bound(-math.inf, -math.inf, 0.0), 0
+    upper = -math.inf
+    order = sorted(range(len(curves)), key=lambda k: -float(curves[k].control_points.max()))
+    for k in order:
+        if float(curves[k].control_points.max()) <= best.lower:
+            break
+        b = certified_max_value(curves[k], tol)
+        upper = max(upper, b.upper)
+        if b.lower > best.lower:
+            best, k_best = b, k + 1
+    return Bound(best.lower, upper, best.t_at), k_best
 
 
 def _worst_max(curves: Sequence[Bezier], tol: float) -> Bound:
@@ -259,6 +322,8 @@ class _Problem:
         self.sep2 = (spec.min_separation + margin) ** 2
         self.v2 = (spec.max_speed * (1 - 1e-3)) ** 2
         self.a2 = (spec.max_accel * (1 - 1e-3)) ** 2
+        self.up = spec.max_climb * (1 - 1e-3)
+        self.dn = spec.max_descent * (1 - 1e-3)
         self.scale = 1.0
 
     def set_scale(self, x: np.ndarray) -> None:
@@ -299,6 +364,8 @@ class _Problem:
             a = self.d2 @ p[i]
             out.append((self.v2 - (v**2).sum(axis=1)) / self.v2)
             out.append((self.a2 - (a**2).sum(axis=1)) / self.a2)
+            out.append((self.up - v[:, 2]) / self.up)
+            out.append((self.dn + v[:, 2]) / self.dn)
         return np.concatenate(out)
 
     def cons_jac(self, x: np.ndarray) -> np.ndarray:
@@ -320,6 +387,10 @@ class _Problem:
                 r = np.zeros((dm.shape[0], n, f, 3))
                 r[:, i] = -2.0 * dme[:, :, None] * y[:, None, :] / lim
                 rows.append(r.reshape(dm.shape[0], -1))
+            for sign, lim in ((-1.0, self.up), (1.0, self.dn)):
+                r = np.zeros((self.d1.shape[0], n, f, 3))
+                r[:, i, :, 2] = sign * self.d1e / lim
+                rows.append(r.reshape(self.d1.shape[0], -1))
         return np.vstack(rows)
 
 
@@ -361,7 +432,15 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
                 raise PlanningError(f"the optimiser diverged (degree {m}): {res.message}", verification)
             p0 = np.round(prob.points(res.x), spec.decimals)
             curves = [Bezier(p, 0.0, spec.t_f) for p in p0]
-            verification = verify(curves, spec.min_separation, spec.max_speed, spec.max_accel, spec.tol)
+            verification = verify(
+                curves,
+                spec.min_separation,
+                spec.max_speed,
+                spec.max_accel,
+                spec.tol,
+                max_climb=spec.max_climb,
+                max_descent=spec.max_descent,
+            )
             if verification.ok:
                 return Plan(tuple(curves), verification, time.perf_counter() - t_start, rounds, "slsqp")
             extra = [t for t in verification.failing_times]
@@ -377,10 +456,14 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
 
 
 # -- missions ------------------------------------------------------------------------------------------
-def pentagon(center_xz: tuple[float, float], radius: float) -> np.ndarray:
-    """Five (x, z) points on a regular pentagon standing in the x-z plane, vertex 1 on top, clockwise."""
+def pentagon(center_xz: tuple[float, float], radius: float, z_radius: float | None = None) -> np.ndarray:
+    """Five (x, z) points standing in the x-z plane, vertex 1 on top, clockwise: a regular pentagon of
+    ``radius``, or with ``z_radius`` the same pentagon squashed vertically onto the ellipse of semi-axes
+    ``radius`` (x) and ``z_radius`` (z): ``(x_c + r cos a_k, z_c + r_z sin a_k)``,
+    ``a_k = pi/2 - 2 pi k / 5``."""
+    rz = radius if z_radius is None else z_radius
     ang = np.pi / 2 - 2 * np.pi * np.arange(5) / 5
-    return np.stack([center_xz[0] + radius * np.cos(ang), center_xz[1] + radius * np.sin(ang)], axis=1)
+    return np.stack([center_xz[0] + radius * np.cos(ang), center_xz[1] + rz * np.sin(ang)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -394,28 +477,36 @@ class PaperMission:
 
 PAPER_T_F = 21.10
 PAPER_LENGTH = 150.0
+PAPER_RADIUS_X = 18.0  # m, semi-axis in x of the start ellipse: its closest vertices 11.1 m apart
+PAPER_RADIUS_Z = 8.0  # m, semi-axis in z: the vertical extent that a 1.3 m/s descent can exchange
+PAPER_MARGIN = 1.0  # m, planned clearance above 10 m: the flown (coordinated, offset) fleet keeps >= 10 m
 PAPER_OFFSETS = np.array([[0, 0, 0], [0, 0, 0], [0, 3.0, 0], [0, -4.0, 0], [0, 5.0, 0]])
 
 
 def paper_spec(start_velocity: str = "cruise", **overrides) -> PaperMission:
     """Five quadrotors from y = 0 to y = 150 m in t_f = 21.10 s, exchanging their (x, z) coordinates.
 
-    Start (x, z) points are the vertices of a pentagon (radius 15 m, centre x = 0, z = 30 m, sides
-    17.6 m); vehicle k arrives at vertex k + 2 (mod 5), so the paths form a pentagram in x-z and all cross
-    the middle.  The vehicles start at the cruise speed (``start_velocity="cruise"``, the paper) or from
-    rest (``"rest"``); they start at the cruise speed
-    150/21.1 m/s along +y (``"cruise"``) and arrive at the cruise speed along +y, with zero acceleration
-    at both ends.  Initial offsets: vehicles 3 and 5 ahead of y = 0 (+3 m, +5 m), 4 behind (-4 m).
+    Start (x, z) points are the vertices of a pentagon squashed onto an ellipse (:func:`pentagon`, semi-axes
+    18 m in x and 8 m in z, centre x = 0, z = 30 m; neighbouring vertices 11.1 m to 21.2 m apart); vehicle
+    k arrives at vertex k + 2 (mod 5), so the paths form a pentagram in x-z and all cross the middle.
+    The samples ask for 10 m + ``PAPER_MARGIN`` so that the flown fleet, off its plan by the coordination
+    errors, still keeps 10 m (the x semi-axis is widened from 15 m so the start vertices allow that).
+    Vehicle 1 descends and vehicle 4 climbs 1.809 * 8 = 14.5 m: the regular pentagon of radius 15 m asks
+    27.1 m, more than a 1.3 m/s descent covers in 21.1 s even without the convex-hull conservatism
+    (1.3 * 21.1 = 27.4 m minus the ramps at both ends, where the vertical speed must be zero).
+    The vehicles start at the cruise speed 150/21.1 m/s along +y (``start_velocity="cruise"``, the paper)
+    or from rest (``"rest"``), and arrive at the cruise speed along +y, with zero acceleration at both
+    ends.  Initial offsets: vehicles 3 and 5 ahead of y = 0 (+3 m, +5 m), 4 behind (-4 m).
     """
     if start_velocity not in ("rest", "cruise"):
         raise ValueError(f"start_velocity must be 'rest' or 'cruise', got {start_velocity!r}")
-    xz = pentagon((0.0, 30.0), 15.0)
+    xz = pentagon((0.0, 30.0), PAPER_RADIUS_X, PAPER_RADIUS_Z)
     starts = np.stack([xz[:, 0], np.zeros(5), xz[:, 1]], axis=1)
     perm = (np.arange(5) + 2) % 5
     ends = np.stack([xz[perm, 0], np.full(5, PAPER_LENGTH), xz[perm, 1]], axis=1)
     cruise = np.tile([0.0, PAPER_LENGTH / PAPER_T_F, 0.0], (5, 1))
     v0 = np.zeros((5, 3)) if start_velocity == "rest" else cruise
-    spec = PlanSpec(starts, ends, PAPER_T_F, v0, cruise, **overrides)
+    spec = PlanSpec(starts, ends, PAPER_T_F, v0, cruise, **{"margin": PAPER_MARGIN, **overrides})
     return PaperMission(spec, PAPER_OFFSETS.astype(float), start_velocity)
 
 
@@ -446,7 +537,9 @@ def exchange_groups(n: int) -> list[tuple[int, ...]]:
     return groups
 
 
-_SIGMA = np.array([0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1], dtype=float)  # exchange progress (degree 11)
+# exchange progress (degree 11): rest at both ends, then uniform steps, so the hull of sigma' is flat at
+# 11 / (7 t_f): a 15 m vertical exchange in 21.1 s climbs or descends at <= 1.12 m/s (certified 1.09 m/s)
+_SIGMA = np.array([0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7], dtype=float) / 7
 _BETA = np.array([0, 0, 0, 1, 1, 1, 1, 1, 1, 0, 0, 0], dtype=float)  # y-detour profile (degree 11)
 
 
@@ -464,7 +557,8 @@ def lattice_mission(
     Start (x, z) points on a serpentine lattice (:func:`serpentine`), y = 0; end points at y = ``length``
     with the (x, z) of the groups of :func:`exchange_groups` shifted cyclically.  All vehicles share the
     along-track profile ``y_0(t)`` (minimum acceleration from rest or cruise to cruise); inside a group the
-    members move from their (x, z) to the next member's with the smooth progress ``sigma(t)`` while taking
+    members move from their (x, z) to the next member's with the smooth progress ``sigma(t)`` (its hull
+    slope is uniform, which keeps the vertical speed of an exchange low: ``<= 11 dz / (7 t_f)``) while taking
     a y-detour ``+-detour * beta(t)`` (the last member ahead, the others behind) that holds them apart while
     they cross.  Groups are at least ``spacing`` apart in x-z.  Nothing here is trusted: verify the curves.
     """
@@ -502,23 +596,42 @@ def generate(
     min_separation: float = 10.0,
     max_speed: float = 12.0,
     max_accel: float = 4.0,
+    max_climb: float = MAX_CLIMB,
+    max_descent: float = MAX_DESCENT,
     optimise: bool = False,
     tol: float = 1e-3,
     **lattice_kw,
 ) -> Plan:
-    """A verified N-vehicle mission: :func:`lattice_mission`, optionally polished by :func:`plan`."""
+    """A verified N-vehicle mission: :func:`lattice_mission`, optionally polished by :func:`plan`; both
+    verified against every limit, the vertical speeds included."""
     t0 = time.perf_counter()
     curves, starts, ends = lattice_mission(n, **lattice_kw)
     if optimise:
         v0 = np.array([c.derivative(1)(0.0) for c in curves])
         v1 = np.array([c.derivative(1)(c.t1) for c in curves])
         spec = PlanSpec(
-            starts, ends, curves[0].t1, v0, v1, min_separation, max_speed, max_accel, degree=12, tol=tol
+            starts,
+            ends,
+            curves[0].t1,
+            v0,
+            v1,
+            min_separation,
+            max_speed,
+            max_accel,
+            max_climb,
+            max_descent,
+            degree=12,
+            tol=tol,
         )
         return plan(spec, initial=curves)
-    v = verify(curves, min_separation, max_speed, max_accel, tol)
+    v = verify(
+        curves, min_separation, max_speed, max_accel, tol, max_climb=max_climb, max_descent=max_descent
+    )
     if not v.ok:
-        raise PlanningError(f"lattice mission for n = {n} failed verification:\n" + v.summary(), v)
+        hint = ""
+        if any("climb" in f or "descend" in f for f in v.failures):
+            hint = "\n(a vertical exchange of one lattice spacing needs a longer t_f or a smaller spacing)"
+        raise PlanningError(f"lattice mission for n = {n} failed verification:\n" + v.summary() + hint, v)
     return Plan(tuple(curves), v, time.perf_counter() - t0, 0, "lattice")
 
 

@@ -12,8 +12,11 @@ import pytest
 from etc_agent import planner_cli
 from etc_agent.bezier import Bezier, certified_max_norm, certified_min_distance
 from etc_agent.planner import (
+    MAX_CLIMB,
+    MAX_DESCENT,
     PlanningError,
     PlanSpec,
+    certified_max_value,
     dump_scenario,
     exchange_groups,
     generate,
@@ -61,6 +64,21 @@ def test_paper_trajectories_respect_speed_and_acceleration_limits_certified(pape
     for c in curves:
         assert certified_max_norm(c.derivative(1), 1e-3).upper <= 12.0
         assert certified_max_norm(c.derivative(2), 1e-3).upper <= 4.0
+
+
+def test_paper_trajectories_climb_and_descend_within_the_autopilot_limits_certified(paper):
+    # PX4 MPC_Z_VEL_MAX_DN = ArduCopter WPNAV_SPEED_DN = 1.5 m/s; planned to 1.3 m/s for headroom
+    _, curves = paper
+    assert (MAX_CLIMB, MAX_DESCENT) == (2.5, 1.3)
+    for c in curves:
+        vz = c.derivative(1).control_points[:, 2]
+        climb = certified_max_value(Bezier(vz, 0.0, c.t1), 1e-3)
+        descent = certified_max_value(Bezier(-vz, 0.0, c.t1), 1e-3)
+        assert climb.upper <= MAX_CLIMB and descent.upper <= MAX_DESCENT
+        assert vz.max() <= MAX_CLIMB and -vz.min() <= MAX_DESCENT  # the planned hull itself
+    v = verify(curves, 10.0, 12.0, 4.0)
+    assert v.ok and v.max_descent.upper <= 1.3 and v.max_climb.upper <= 2.5
+    assert v.vertical_vehicles == (4, 1)  # vehicle 4 climbs most, vehicle 1 descends most
 
 
 def test_paper_trajectories_go_from_y0_to_y150_together_exchanging_xz(paper):
@@ -166,6 +184,47 @@ def test_verify_reports_close_pairs_and_limit_violations():
     assert any("1-2" in f for f in v.failures) and any("speed" in f for f in v.failures)
 
 
+def test_verify_reports_climb_and_descent_beyond_the_limits():
+    # straight up at 3 m/s, straight down at 2 m/s (30 m in 10 s and 15 s), level at 5 m/s
+    up = Bezier(np.array([[0.0, 0, 10], [0.0, 0, 40]]), 0.0, 10.0)
+    down = Bezier(np.array([[50.0, 0, 40], [50.0, 0, 20], [50.0, 0, 10]]), 0.0, 10.0)  # v_z -2 .. -4
+    level = Bezier(np.array([[100.0, 0, 20], [100.0, 50, 20]]), 0.0, 10.0)
+    v = verify([up, down, level], 10.0, 12.0, 4.0)
+    assert not v.ok
+    assert v.max_climb.upper == pytest.approx(3.0, abs=1e-3) and v.max_climb.lower <= 3.0
+    assert v.max_descent.upper == pytest.approx(4.0, abs=1e-3) and v.vertical_vehicles == (1, 2)
+    assert any("vehicle 1 may climb" in f for f in v.failures)
+    assert any("vehicle 2 may descend" in f for f in v.failures)
+    assert verify([up, down, level], 10.0, 12.0, 4.0, max_climb=3.1, max_descent=4.1).ok
+    lv = verify([level], 10.0, 12.0, 4.0, max_climb=0.1, max_descent=0.1)
+    assert lv.ok and lv.max_climb.upper == lv.max_descent.upper == 0.0
+
+
+def test_certified_max_value_encloses_the_sampled_maximum():
+    q = Bezier(np.array([-3.0, 2.0, -5.0, 1.0, -4.0]), 0.0, 2.0)
+    b = certified_max_value(q, 1e-4)
+    sampled = q(np.linspace(0.0, 2.0, 20001))[:, 0].max()
+    assert b.lower <= sampled + 1e-9 and sampled <= b.upper and b.upper - b.lower <= 1e-4
+    assert q(b.t_at)[0] == pytest.approx(b.lower)
+    assert b.upper < q.control_points.max()  # tighter than the hull
+    with pytest.raises(ValueError, match="scalar"):
+        certified_max_value(Bezier(np.zeros((3, 2))))
+
+
+def test_plan_holds_the_descent_below_a_limit_the_unconstrained_curve_breaks():
+    starts, ends = np.array([[0.0, 0.0, 30.0]]), np.array([[0.0, 60.0, 18.0]])
+    v = np.array([[0.0, 3.0, 0.0]])
+    # 12 m down in 20 s: the minimum-acceleration curve peaks at 0.94 m/s; a degree-14 hull, level at
+    # both ends, descends at most 10 / 14 * 20 s * 0.9 m/s = 12.9 m within 0.9 m/s
+    free = PlanSpec(starts, ends, 20.0, v, v, max_descent=10.0, degree=14)
+    assert plan(free).verification.max_descent.upper > 0.9
+    result = plan(PlanSpec(starts, ends, 20.0, v, v, max_descent=0.9, max_climb=0.2, degree=14))
+    assert result.verification.ok and result.verification.max_descent.upper <= 0.9
+    vz = result.curves[0].derivative(1).control_points[:, 2]
+    assert vz.min() >= -0.9 and vz.max() <= 0.2  # the hull constraint, linear in the control points
+    np.testing.assert_allclose(result.curves[0](20.0), [0.0, 60.0, 18.0])
+
+
 def test_plan_spec_refuses_bad_input():
     with pytest.raises(ValueError, match="ends"):
         PlanSpec(np.zeros((2, 3)), np.zeros((3, 3)), 10.0, np.zeros((2, 3)), np.zeros((2, 3)))
@@ -173,6 +232,10 @@ def test_plan_spec_refuses_bad_input():
         PlanSpec(np.zeros((1, 3)), np.ones((1, 3)), -1.0, np.zeros((1, 3)), np.zeros((1, 3)))
     with pytest.raises(ValueError, match="degree"):
         PlanSpec(np.zeros((1, 3)), np.ones((1, 3)), 1.0, np.zeros((1, 3)), np.zeros((1, 3)), degree=4)
+    with pytest.raises(ValueError, match="max_descent"):
+        PlanSpec(np.zeros((1, 3)), np.ones((1, 3)), 1.0, np.zeros((1, 3)), np.zeros((1, 3)), max_descent=0)
+    with pytest.raises(ValueError, match="v_start has a vertical component"):
+        PlanSpec(np.zeros((1, 3)), np.ones((1, 3)), 1.0, np.array([[0, 0, -2.0]]), np.zeros((1, 3)))
 
 
 # -- the N-vehicle generator -----------------------------------------------------------------------------
@@ -181,6 +244,7 @@ def test_generated_missions_are_verified_exchanges(n):
     result = generate(n)
     v = result.verification
     assert v.ok and v.max_speed.upper <= 12.0 and v.max_accel.upper <= 4.0
+    assert v.max_climb.upper <= MAX_CLIMB and v.max_descent.upper <= MAX_DESCENT
     curves = result.curves
     for a, b in itertools.combinations(curves, 2):
         assert certified_min_distance(a, b).lower >= 10.0
@@ -189,6 +253,14 @@ def test_generated_missions_are_verified_exchanges(n):
     assert sorted(map(xz, starts)) == sorted(map(xz, ends))
     if n >= 2:
         assert all(xz(s) != xz(e) for s, e in zip(starts, ends, strict=True))
+
+
+def test_generator_refuses_a_lattice_whose_vertical_exchange_is_too_fast():
+    # a 15 m vertical exchange in 21.1 s descends at 1.09 m/s (certified): too fast for 1.0 m/s
+    with pytest.raises(PlanningError, match="descend") as err:
+        generate(3, max_descent=1.0)
+    assert "longer t_f" in str(err.value)
+    assert generate(3, t_f=25.0, max_descent=1.0).verification.max_descent.upper <= 1.0
 
 
 def test_exchange_groups_cover_every_vehicle_once():
@@ -225,8 +297,21 @@ def test_cli_generate_writes_a_loadable_verified_scenario(tmp_path, capsys):
     assert planner_cli.main(["generate", "--n", "6", "--out", str(out)]) == 0
     sc = load_scenario(out)
     assert sc.n == 6 and sc.fleet == "gen6"
-    assert "verified: yes" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "verified: yes" in printed and "max descent" in printed
     assert planner_cli.main(["verify", str(out), "--min-separation", "20"]) == 1
+
+
+def test_cli_vertical_limits_reach_verify_and_generate(tmp_path, capsys):
+    # the committed paper file descends at 1.199 m/s (certified): verified at 1.3, refused at 1.1
+    assert planner_cli.main(["verify", str(PAPER)]) == 0
+    assert planner_cli.main(["verify", str(PAPER), "--max-descent", "1.1"]) == 1
+    assert "vehicle 1 may descend" in capsys.readouterr().out
+    assert planner_cli.main(["verify", str(PAPER), "--max-climb", "1.0"]) == 1
+    assert "vehicle 4 may climb" in capsys.readouterr().out
+    out = tmp_path / "g.toml"
+    assert planner_cli.main(["generate", "--n", "3", "--out", str(out), "--max-descent", "1.0"]) == 1
+    assert "descend" in capsys.readouterr().err and not out.exists()
 
 
 @pytest.mark.parametrize(
@@ -239,6 +324,8 @@ def test_cli_generate_writes_a_loadable_verified_scenario(tmp_path, capsys):
         ["generate", "--n", "3", "--out", "x.toml", "--max-speed", "-1"],
         ["paper", "--out", "x.toml", "--degree", "4"],
         ["paper", "--out", "x.toml", "--start-velocity", "fast"],
+        ["paper", "--out", "x.toml", "--max-descent", "0"],
+        ["verify", "x.toml", "--max-climb", "nan"],
     ],
 )
 def test_cli_bad_flags_exit_with_usage_error(argv, capsys):
