@@ -1,7 +1,7 @@
 """``etc-agent``: one UAV's agent process.
 
     etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--comm etc|periodic:HZ]
-              [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
+              [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT] [--refresh S] [--rejoin]
 
 Flight sequence (every timeout is in mission seconds, so it holds at any speedup):
 
@@ -16,6 +16,13 @@ Flight sequence (every timeout is in mission seconds, so it holds at any speedup
    active) read telemetry and the packets that arrived, step the agent core, stream
    SET_POSITION_TARGET_LOCAL_NED (pos + vel + acc) and publish the samples; log everything;
 5. after t_f plus ``--margin``: hold the final point and exit 0.  SIGTERM / Ctrl-C: log and exit cleanly.
+
+Faults: the vehicle link silent for ``--link-timeout`` mission s is logged ("vehicle link lost") and the
+agent keeps coordinating on its last measurement without busy-waiting (the vehicle holds position on its
+setpoint timeout); "vehicle link back" when telemetry returns (pymavlink's TCP autoreconnect).
+``--rejoin`` (a restart mid-mission, by the launcher's ``--restart-agents``): skip steps 2-3 (the vehicle is
+armed and flying in GUIDED), take the start announcement that is already out, and resume from the
+vehicle's state (:mod:`etc_agent.rejoin`) with sequence numbers above the old life's.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ import numpy as np
 from etc_agent.agent_core import AgentCore
 from etc_agent.agent_log import AgentLog
 from etc_agent.peer_link import PeerLink
+from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from network.geo import LocalFrame
 from network.mission import MissionAnnouncement
@@ -83,7 +91,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ready-tol", type=_positive, default=0.5, help="metres from the ready point to be ready")
     p.add_argument("--start-timeout", type=_positive, default=600.0, help="mission s to wait for the start")
     p.add_argument("--link-timeout", type=_positive, default=1.0, help="mission s of silence = link lost")
+    p.add_argument(
+        "--refresh",
+        type=_nonneg,
+        default=0.0,
+        help="robust mode: resend the latest sample every S s (0 = off)",
+    )
+    p.add_argument(
+        "--rejoin", action="store_true", help="restart mid-mission: resume from the vehicle's state"
+    )
     return p
+
+
+def _nonneg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (np.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
+    return v
 
 
 class Agent:
@@ -94,7 +121,7 @@ class Agent:
         self.sc = scenario
         self.vid = args.id
         self.origin = args.origin or scenario.origin
-        self.core = AgentCore(scenario, args.id, args.comm)
+        self.core = AgentCore(scenario, args.id, args.comm, refresh_s=args.refresh)
         self.log = AgentLog(Path(args.log) / f"agent_{args.id}.jsonl")
         self.frame: LocalFrame | None = None
         self.t_mission: float | None = None
@@ -183,6 +210,53 @@ class Agent:
 
         veh.wait(near, self.wall(120.0), what, every=send)
         self.info(f"reached {what}", pos_ned=veh.tm.pos_ned.tolist())
+
+    # -- rejoining ---------------------------------------------------------------------------------
+    def reconnect(self, veh: VehicleLink) -> None:
+        """Step 1 only, for ``--rejoin``: the vehicle must already be armed and in GUIDED / OFFBOARD."""
+        kind = veh.connect(self.wall(60.0))
+        self.info(f"rejoining: connected to {kind.name} system {veh.target_system} at {veh.url}")
+        veh.request_streams()
+        veh.wait(
+            lambda: veh.tm.pos_ned is not None and (veh.tm.origin or veh.tm.home) is not None,
+            self.wall(60.0),
+            "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
+        )
+        geo = veh.tm.origin or veh.tm.home
+        self.frame = LocalFrame.from_geodetic(*geo, self.origin)
+        if not (veh.tm.armed and veh.in_guided()):
+            raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
+
+    def resume(self, veh: VehicleLink, peer: PeerLink) -> MissionAnnouncement:
+        """Take the start announcement (already out: PeerLink queries it) and reset the coordination to
+        the vehicle's state now."""
+        here = veh.tm.pos_ned.copy()
+        deadline = time.monotonic() + self.wall(self.args.start_timeout)
+        m = None
+        while m is None:
+            m = peer.wait_mission(0.1)
+            veh.poll()
+            veh.send_setpoint(here)
+            if time.monotonic() > deadline:
+                raise AgentError(
+                    f"rejoining: no start announcement within {self.args.start_timeout} mission s"
+                )
+        veh.poll()
+        now = m.clock().now()
+        pos = self.frame.position_to_enu(veh.tm.pos_ned)
+        vel = self.frame.vector_to_enu(veh.tm.vel_ned)
+        core = self.core
+        if now < 0.0:
+            raise AgentError(
+                f"rejoining before the mission started (t = {now:.2f} s): restart without --rejoin"
+            )
+        g = project_on_path(core.path, pos, now, self.sc.t_f)
+        gd = rate_along_path(core.vel_path, g, vel)
+        seq = rejoin_seq_base(now)
+        core.coord.reset_to(now, g, gd, seq)
+        self.t_mission = now
+        self.info("rejoined", gamma=g, gamma_dot=gd, seq_base=seq, pos=[float(x) for x in pos])
+        return m
 
     # -- 3-5: the mission ---------------------------------------------------------------------------
     def wait_start(self, veh: VehicleLink, peer: PeerLink) -> MissionAnnouncement:
@@ -301,8 +375,12 @@ def main(argv: list[str] | None = None) -> int:
             VehicleLink(args.mavlink) as veh,
         ):
             peer.report("starting")
-            agent.preflight(veh)
-            m = agent.wait_start(veh, peer)
+            if args.rejoin:
+                agent.reconnect(veh)
+                m = agent.resume(veh, peer)
+            else:
+                agent.preflight(veh)
+                m = agent.wait_start(veh, peer)
             peer.report("running")
             agent.fly(veh, peer, m)
             state = "arrived" if agent.core.coord.arrived else "stopped"

@@ -13,7 +13,15 @@ Run folder::
     figures/*.png       the paper's figures (etc_agent/report.py)
 
 Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
-(then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C.
+(then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C / SIGTERM
+(the summary then records ``interrupted``).
+
+Supervision (``restart_agents`` / ``restart_gate``): an agent that dies during the mission is started
+again with the same arguments plus ``--rejoin`` (it resumes from its vehicle's state and appends to the
+same logs); a gate that dies is started again on the same endpoint (agents, being zenoh clients,
+reconnect; it takes the mission clock from the launcher's FleetMonitor, which answers mission queries).
+Each crash and restart is recorded in ``summary.json`` (``restarts``) and every pid of every life in
+``run.json``.  A gate's counters of an earlier life are kept in ``gate/status_life<k>.json`` and added up.
 """
 
 from __future__ import annotations
@@ -47,6 +55,10 @@ class FleetError(RuntimeError):
     """The fleet could not start or fly; the message names what failed."""
 
 
+class Interrupted(Exception):
+    """The launcher was told to stop (SIGTERM); Ctrl-C is KeyboardInterrupt."""
+
+
 @dataclass
 class FleetOptions:
     scenario: Path
@@ -64,6 +76,10 @@ class FleetOptions:
     threshold: float | None = None
     figures: bool = True
     progress: bool = True
+    refresh: float = 0.0  # robust mode: resend the latest sample every refresh s (0 = the paper's rule)
+    restart_agents: bool = False
+    restart_gate: bool = False
+    max_restarts: int = 3  # per process
 
 
 @dataclass
@@ -72,6 +88,14 @@ class Child:
     proc: subprocess.Popen
     log: Path
     expected_exit: bool = False
+    argv: tuple[str, ...] = ()
+    life: int = 1
+    log_offset: int = 0  # where this life's output starts in the (appended) log
+
+    def output(self) -> str:
+        with self.log.open("rb") as f:
+            f.seek(self.log_offset)
+            return f.read().decode(errors="replace")
 
     @property
     def pid(self) -> int:
@@ -118,14 +142,17 @@ class Fleet:
         self.failures: list[str] = []
         self.endpoint = ""
         self.urls: dict[int, str] = {}
+        self.restarts: list[dict] = []
+        self.mission: MissionAnnouncement | None = None
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.opts.speedup
 
     # -- processes ----------------------------------------------------------------------------------
-    def start(self, name: str, argv: list[str]) -> Child:
+    def start(self, name: str, argv: list[str], life: int = 1) -> Child:
         log = self.out / "logs" / f"{name}.log"
-        f = log.open("wb")
+        f = log.open("wb" if life == 1 else "ab")
+        offset = f.tell()
         try:
             proc = subprocess.Popen(
                 [sys.executable, "-u", *argv],
@@ -137,15 +164,46 @@ class Fleet:
             )
         finally:
             f.close()
-        child = Child(name, proc, log)
+        child = Child(name, proc, log, argv=tuple(argv), life=life, log_offset=offset)
         self.children.append(child)
         return child
+
+    def restart(self, c: Child, code: int, now: float | None) -> bool:
+        """Start ``c`` again if supervision allows (see the module docstring); True if it did."""
+        o = self.opts
+        is_agent, is_gate = c.name.startswith("agent_"), c.name == "gate"
+        if not ((is_agent and o.restart_agents) or (is_gate and o.restart_gate)) or c.life > o.max_restarts:
+            return False
+        c.expected_exit = True
+        argv = list(c.argv)
+        if is_agent and "--rejoin" not in argv:
+            argv.append("--rejoin")
+        if is_gate:
+            status = self.out / "gate" / "status.json"
+            if status.exists():
+                os.replace(status, self.out / "gate" / f"status_life{c.life}.json")
+        old_name = c.name
+        c.name = f"{old_name}~{c.life}"
+        new = self.start(old_name, argv, life=c.life + 1)
+        self.restarts.append(
+            {"process": old_name, "t": now, "pid": c.pid, "code": code, "new_pid": new.pid, "life": new.life}
+        )
+        print(
+            f"etc-fleet: {old_name} (pid {c.pid}) exited with code {code} at mission t = {now:.2f} s; "
+            f"restarted as pid {new.pid}",
+            file=sys.stderr,
+            flush=True,
+        )
+        if is_gate:
+            self.wait_line(new, "READY", 30.0)
+        self.write_run_json()
+        return True
 
     def wait_line(self, child: Child, prefix: str, timeout_wall: float) -> str:
         """Wait for the child to print a line starting with ``prefix``; return the rest of it."""
         deadline = time.monotonic() + timeout_wall
         while time.monotonic() < deadline:
-            for line in child.log.read_text(errors="replace").splitlines():
+            for line in child.output().splitlines():
                 if line.startswith(prefix):
                     return line[len(prefix) :].strip()
             if child.proc.poll() is not None:
@@ -158,14 +216,18 @@ class Fleet:
 
     @staticmethod
     def _tail(child: Child, n: int = 3) -> str:
-        lines = child.log.read_text(errors="replace").strip().splitlines()
+        lines = child.output().strip().splitlines()
         return " | ".join(lines[-n:]) if lines else "(no output)"
 
-    def check_children(self) -> None:
-        for c in self.children:
+    def check_children(self, now: float | None = None) -> None:
+        """Record (or, with supervision during the mission, restart) every child that died."""
+        for c in list(self.children):
             code = c.proc.poll()
-            if code is not None and not c.expected_exit and not any(c.name in f for f in self.failures):
-                self.failures.append(f"{c.name} (pid {c.pid}) exited with code {code}: {self._tail(c)}")
+            if code is None or c.expected_exit or any(c.name in f for f in self.failures):
+                continue
+            if now is not None and now < self.sc.t_f and self.restart(c, code, now):
+                continue
+            self.failures.append(f"{c.name} (pid {c.pid}) exited with code {code}: {self._tail(c)}")
 
     def stop_all(self, grace_wall: float = 5.0) -> None:
         alive = [c for c in self.children if c.proc.poll() is None]
@@ -261,6 +323,8 @@ class Fleet:
             ]
             if o.origin is not None:
                 argv += ["--origin", ",".join(repr(x) for x in o.origin)]
+            if o.refresh > 0:
+                argv += ["--refresh", repr(o.refresh)]
             self.start(f"agent_{v.id}", argv)
         self.write_run_json()
 
@@ -271,6 +335,7 @@ class Fleet:
             "zenoh_endpoint": self.endpoint,
             "speedup": self.opts.speedup,
             "comm": self.opts.comm,
+            "refresh_s": self.opts.refresh,
             "vehicles": [{"id": vid, "mavlink": url} for vid, url in sorted(self.urls.items())],
             "pids": {c.name: c.pid for c in self.children},
             "launcher_pid": os.getpid(),
@@ -288,7 +353,10 @@ class Fleet:
                 missing = mon.wait_for(sc.ids, "ready", timeout=0.5)
                 self.check_children()
                 if self.failures:
-                    raise FleetError("a process failed before the start: " + "; ".join(self.failures))
+                    raise FleetError(
+                        f"vehicles {list(missing)} not ready: a process failed before the start: "
+                        + "; ".join(self.failures)
+                    )
                 if missing and time.monotonic() > deadline:
                     raise FleetError(
                         f"vehicles {list(missing)} not ready after {o.ready_timeout:.0f} mission s "
@@ -298,17 +366,18 @@ class Fleet:
             epoch = time.time() + self.wall(runup + 1.0) + 0.3
             m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f)
             mon.announce(m)
+            self.mission = m
             clock = m.clock()
             wall0 = time.time()
             t_end = sc.t_f + o.margin
-            agents = [c for c in self.children if c.name.startswith("agent_")]
+            names = {f"agent_{vid}" for vid in sc.ids}  # the current life of each agent
             next_print = 0.0
-            while any(c.proc.poll() is None for c in agents):
+            while any(c.proc.poll() is None for c in self.children if c.name in names):
                 time.sleep(0.05)
-                for c in agents:
-                    if c.proc.poll() == 0:
+                for c in self.children:
+                    if c.name in names and c.proc.poll() == 0:
                         c.expected_exit = True
-                self.check_children()
+                self.check_children(clock.now())
                 if self.failures:
                     mon.announce(replace(m, kind="abort", reason="; ".join(self.failures)[:400]))
                     break
@@ -324,7 +393,7 @@ class Fleet:
     def progress_line(self, now: float) -> str:
         gammas = []  # gamma - t of each agent's latest tick: the spread of gamma at one instant
         for vid in self.sc.ids:
-            r = _last_tick(self.out / f"agent_{vid}.jsonl")
+            r = last_tick(self.out / f"agent_{vid}.jsonl")
             if r is not None:
                 gammas.append(r["g"] - min(r["t"], self.sc.t_f))
         spread = f"{max(gammas) - min(gammas):.4f}" if len(gammas) == self.sc.n else "-"
@@ -336,7 +405,7 @@ class Fleet:
         return f"t = {now:7.2f} s   gamma spread {spread}   packets delivered {pk}"
 
 
-def _last_tick(path: Path) -> dict | None:
+def last_tick(path: Path) -> dict | None:
     try:
         with path.open("rb") as f:
             f.seek(0, os.SEEK_END)
@@ -354,9 +423,15 @@ def _last_tick(path: Path) -> dict | None:
 
 
 def gate_counters(out: Path) -> dict:
-    """The gate's counters from its status file, or recounted from its event log."""
+    """The gate's counters from its status files (summed over its lives), or recounted from its event
+    log."""
     try:
-        return json.loads((out / "gate" / "status.json").read_text()).get("counters", {})
+        lives = sorted((out / "gate").glob("status_life*.json")) + [out / "gate" / "status.json"]
+        total: dict = {}
+        for f in lives:
+            for k, v in json.loads(f.read_text()).get("counters", {}).items():
+                total[k] = total.get(k, 0) + v
+        return total
     except (OSError, ValueError):
         counts: dict = {}
         ev = out / "gate" / "gate_events.jsonl"
@@ -386,24 +461,46 @@ def summarize_run(out: Path, sc: Scenario, extra: dict) -> dict:
     return summary
 
 
+def _interrupt(signum, frame) -> None:
+    raise Interrupted(signal.Signals(signum).name)
+
+
 def run_processes(opts: FleetOptions) -> tuple[Path, dict]:
     fleet = Fleet(opts)
     wall = None
+    interrupted = None
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        fleet.launch()
-        wall = fleet.fly()
-    except FleetError as exc:
-        fleet.failures.append(str(exc))
-    except KeyboardInterrupt:
-        fleet.failures.append("interrupted (Ctrl-C)")
-    finally:
-        fleet.stop_all()
+        try:
+            fleet.launch()
+            wall = fleet.fly()
+        except FleetError as exc:
+            fleet.failures.append(str(exc))
+        except KeyboardInterrupt:
+            interrupted = "SIGINT"
+        except Interrupted as exc:
+            interrupted = str(exc)
+        finally:
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)  # a second SIGTERM must not cut the cleanup
+            try:
+                fleet.stop_all()
+            finally:
+                signal.signal(signal.SIGTERM, previous)
+    except KeyboardInterrupt:  # a second Ctrl-C during the cleanup: finish it anyway
+        interrupted = interrupted or "SIGINT"
+        fleet.stop_all(grace_wall=1.0)
+    if interrupted is not None:
+        t = fleet.mission.clock().now() if fleet.mission is not None else None
+        fleet.failures.append(f"interrupted by {interrupted} at mission t = {t}")
     extra = {
         "mode": "processes",
         "comm": opts.comm,
         "speedup": opts.speedup,
         "mission_wall_s": wall,
         "failures": fleet.failures,
+        "interrupted": interrupted,
+        "restarts": fleet.restarts,
+        "refresh_s": opts.refresh,
         "exit_codes": {c.name: c.proc.returncode for c in fleet.children},
     }
     return fleet.out, summarize_run(fleet.out, fleet.sc, extra)
@@ -415,7 +512,7 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
     out = Path(opts.out or default_out(sc))
     out.mkdir(parents=True, exist_ok=True)
     (out / "scenario.toml").write_text(tomli_w.dumps(doc), encoding="utf-8")
-    agents = {v.id: AgentCore(sc, v.id, opts.comm) for v in sc.vehicles}
+    agents = {v.id: AgentCore(sc, v.id, opts.comm, refresh_s=opts.refresh) for v in sc.vehicles}
     t0 = -(max(a.runup.duration for a in agents.values()) + 1.0)
     logs = {vid: AgentLog(out / f"agent_{vid}.jsonl", flush_s=1.0) for vid in agents}
     wall0 = time.time()

@@ -3,6 +3,7 @@
 etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--out DIR]
               [--vehicles bundled|external --vehicle-urls URL,URL,...] [--origin LAT,LON,ALT]
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
+              [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
 etc-fleet report DIR
 """
 
@@ -13,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from etc_agent.agent_cli import _positive, _triple
+from etc_agent.agent_cli import _nonneg, _positive, _triple
 from etc_agent.fleet import FleetOptions, run_fleet
 from etc_agent.trigger import parse_comm
 from network.scenario import ScenarioError, load_scenario
@@ -36,6 +37,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--threshold", type=_positive, default=None, metavar="C1", help="override threshold c1")
     r.add_argument("--margin", type=float, default=2.0, help="mission seconds flown after t_f")
     r.add_argument("--ekf-delay", type=float, default=2.0, help="bundled SITL: simulated s until armable")
+    r.add_argument(
+        "--refresh",
+        type=_nonneg,
+        default=0.0,
+        help="robust mode: resend the latest sample every S s (0 = off)",
+    )
+    r.add_argument("--restart-agents", action="store_true", help="restart a crashed agent (it rejoins)")
+    r.add_argument("--restart-gate", action="store_true", help="restart a crashed gate on the same endpoint")
+    r.add_argument(
+        "--ready-timeout", type=_positive, default=180.0, help="mission s for every agent to report ready"
+    )
     r.add_argument("--no-figures", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
@@ -84,6 +96,10 @@ def main(argv: list[str] | None = None) -> int:
         threshold=args.threshold,
         figures=not args.no_figures,
         progress=not args.quiet,
+        refresh=args.refresh,
+        restart_agents=args.restart_agents,
+        restart_gate=args.restart_gate,
+        ready_timeout=args.ready_timeout,
     )
     out, summary = run_fleet(opts)
     keys = (
@@ -97,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         "min_separation_m",
         "rejected_packets",
         "mission_wall_s",
+        "restarts",
+        "interrupted",
         "failures",
     )
     print(json.dumps({k: summary.get(k) for k in keys}, indent=1))
