@@ -365,7 +365,7 @@ def to_agent_argv(d: Deployment) -> list[str]:
         argv += ["--clock-max-offset", repr(d.clock.max_offset_s)]
     argv += _security_flags(d)
     if d.security.mavlink_signing_key_file is not None:
-        argv += ["--mavlink-signing-key", str(d.security.mavlink_signing_key_file)]
+        argv += ["--signing-key-file", str(d.security.mavlink_signing_key_file)]
     if a.dry_run:
         argv.append("--dry-run")
     return argv

@@ -104,7 +104,7 @@ def test_options_without_a_flag_today_are_emitted_only_when_set(tmp_path):
         "--zenoh-mode", "peer", "--zenoh-listen", "tcp/10.0.0.3:7447",
         "--clock-max-offset", "0.02",
         "--zenoh-user", "uav3", "--zenoh-password-file", str(pw),
-        "--mavlink-signing-key", str(key),
+        "--signing-key-file", str(key),
         "--dry-run",
     ]  # fmt: skip
     plain = to_agent_argv(load_deployment(write(tmp_path, VEHICLE)))
