@@ -256,6 +256,7 @@ class Agent:
         core.coord.reset_to(now, g, gd, seq)
         self.t_mission = now
         self.info("rejoined", gamma=g, gamma_dot=gd, seq_base=seq, pos=[float(x) for x in pos])
+        self.log.sample(core.coord.own)  # the new life's first sample (seq_base + 1), taken at t = now
         return m
 
     # -- 3-5: the mission ---------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from etc_agent.summary import Trace
 
 if TYPE_CHECKING:
     from etc_agent.agent_core import AgentCore, TickOutput
+    from network.packet import Sample
 
 
 class AgentLog:
@@ -43,10 +44,13 @@ class AgentLog:
             self._f.flush()
             self._last_flush = now
 
+    def sample(self, s: Sample) -> None:
+        self.write("sample", t_k=s.t_k, g=s.gamma, gd=s.gamma_dot, seq=s.seq)
+
     def tick(self, core: AgentCore, now: float, pos, out: TickOutput) -> None:
         """The records of one agent tick: its samples, transmissions and (from t = 0) its state."""
         for s in out.samples:
-            self.write("sample", t_k=s.t_k, g=s.gamma, gd=s.gamma_dot, seq=s.seq)
+            self.sample(s)
         for p in out.sent:
             self.write("tx", t=now, seq=p.sample.seq, dest=p.dest, resend=int(p.kind))
         if now < 0.0:
