@@ -423,22 +423,31 @@ def last_tick(path: Path) -> dict | None:
 
 
 def gate_counters(out: Path) -> dict:
-    """The gate's counters from its status files (summed over its lives), or recounted from its event
-    log."""
-    try:
-        lives = sorted((out / "gate").glob("status_life*.json")) + [out / "gate" / "status.json"]
-        total: dict = {}
-        for f in lives:
-            for k, v in json.loads(f.read_text()).get("counters", {}).items():
-                total[k] = total.get(k, 0) + v
-        return total
-    except (OSError, ValueError):
-        counts: dict = {}
-        ev = out / "gate" / "gate_events.jsonl"
-        if ev.exists():
-            for r in read_records(ev):
-                counts[r.get("outcome", "?")] = counts.get(r.get("outcome", "?"), 0) + 1
-        return counts
+    """The gate's counters: its status files summed over its lives, each outcome raised to its count in
+    the event log where that is higher (a killed gate's last status lags its flushed events)."""
+    total: dict = {}
+    for f in sorted((out / "gate").glob("status_life*.json")) + [out / "gate" / "status.json"]:
+        try:
+            counters = json.loads(f.read_text()).get("counters", {})
+        except (OSError, ValueError):
+            continue
+        for k, v in counters.items():
+            total[k] = total.get(k, 0) + v
+    logged: dict = {}
+    ev = out / "gate" / "gate_events.jsonl"
+    if ev.exists():
+        for r in read_records(ev):
+            outcome = r.get("outcome", "?")
+            if outcome.startswith("mission_"):
+                continue
+            keys = [outcome]
+            if outcome == "rejected" and r.get("reason"):
+                keys.append(f"rejected_{r['reason']}")
+            for k in keys:
+                logged[k] = logged.get(k, 0) + 1
+    for k, v in logged.items():
+        total[k] = max(total.get(k, 0), v)
+    return total
 
 
 def summarize_run(out: Path, sc: Scenario, extra: dict) -> dict:
