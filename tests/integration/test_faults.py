@@ -6,15 +6,27 @@ launcher, agents, gate and bundled SITL vehicles over loopback at speedup 2."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from etc_agent.agent_log import read_records
 from etc_agent.fault_sim import run_measured, with_network, with_partition
+from etc_agent.fleet import last_tick
 from etc_agent.inprocess import PrescribedErrorVehicle, prescribed_vehicles, run_inprocess
 from network.scenario import load_scenario
+from tests.integration.conftest_sitl import sitl_process
+from tests.integration.tcp_proxy import TcpProxy
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "paper_5uav.toml"
@@ -47,7 +59,8 @@ def test_refresh_keeps_the_receivers_estimates_on_the_senders(lossy_runs):
 def test_refresh_improves_the_arrival_and_costs_a_fraction_of_the_periodic_baseline(lossy_runs):
     plain = [p.summary for p, _ in lossy_runs.values()]
     robust = [r.summary for _, r in lossy_runs.values()]
-    assert all(s["arrival_spread_s"] < 0.1 for s in plain + robust)
+    assert all(s["arrival_spread_s"] < 0.2 for s in plain)  # plain ETC degrades: one seed passes 0.1 s
+    assert all(s["arrival_spread_s"] < 0.05 for s in robust)
     assert sum(s["arrival_spread_s"] for s in robust) < sum(s["arrival_spread_s"] for s in plain)
     for p, r in zip(plain, robust, strict=True):
         assert r["events"] == pytest.approx(p["events"], abs=3)
@@ -103,3 +116,236 @@ def test_a_vehicle_cut_off_for_three_seconds_recoordinates_when_it_is_back():
     assert peak(spread, 5.0, 8.5) > peak(connected, 5.0, 8.5) + 0.02
     assert peak(spread, 14.0, 20.0) < 0.5 * peak(spread, 5.0, 8.5)
     assert run.summary["arrival_spread_s"] < 0.1
+
+
+# -- process faults: helpers -------------------------------------------------------------------------
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def _launcher(out: Path, scenario: Path, *extra: str):
+    """``etc-fleet run`` as a process in its own session; killed (group) at the end whatever happens."""
+    cmd = [sys.executable, "-m", "etc_agent.fleet_cli", "run", str(scenario), "--speedup", "2"]
+    cmd += ["--out", str(out), "--no-figures", "--quiet", *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(Exception):
+            proc.communicate(timeout=10)
+
+
+def _wait_mission_t(out: Path, t: float, timeout_wall: float = 150.0, vid: int = 1) -> float:
+    deadline = time.monotonic() + timeout_wall
+    while time.monotonic() < deadline:
+        r = last_tick(out / f"agent_{vid}.jsonl")
+        if r is not None and r["t"] >= t:
+            return r["t"]
+        time.sleep(0.05)
+    raise AssertionError(f"mission time {t} not reached in {timeout_wall} s")
+
+
+def _pids(out: Path) -> dict[str, int]:
+    return json.loads((out / "run.json").read_text())["pids"]
+
+
+def _ticks(out: Path, vid: int) -> list[dict]:
+    return [r for r in read_records(out / f"agent_{vid}.jsonl") if r.get("k") == "tick"]
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+# -- an agent crashing, the gate crashing ------------------------------------------------------------
+@pytest.fixture(scope="module")
+def crash_run(tmp_path_factory):
+    """Paper mission at speedup 2 with supervision and a 0.5 s refresh: agent 3 is killed at t = 6 s,
+    the gate at t = 12 s (SIGKILL, no chance to clean up)."""
+    out = tmp_path_factory.mktemp("crash") / "run"
+    extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
+    with _launcher(out, PAPER, *extra) as proc:
+        t_agent = _wait_mission_t(out, 6.0)
+        os.kill(_pids(out)["agent_3"], signal.SIGKILL)
+        t_gate = _wait_mission_t(out, 12.0)
+        os.kill(_pids(out)["gate"], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=150)
+    return out, json.loads((out / "summary.json").read_text()), proc.returncode, text, t_agent, t_gate
+
+
+@pytest.mark.timeout(240)
+def test_a_crashed_agent_rejoins_and_all_five_arrive(crash_run):
+    out, s, code, text, t_kill, _ = crash_run
+    assert code == 0, text[-2000:]
+    assert s["failures"] == [] and s["interrupted"] is None
+    agent = [r for r in s["restarts"] if r["process"] == "agent_3"]
+    assert len(agent) == 1 and agent[0]["code"] == -9 and agent[0]["t"] >= t_kill
+    assert all(a is not None for a in s["arrival_s"]), s["arrival_s"]
+    assert s["arrival_spread_s"] < 0.6, s["arrival_spread_s"]
+    recs = read_records(out / "agent_3.jsonl")
+    rejoined = [r for r in recs if r.get("msg") == "rejoined"]
+    assert len(rejoined) == 1
+    t_rejoin, base = rejoined[0]["t"], rejoined[0]["seq_base"]
+    ticks = [r["t"] for r in recs if r.get("k") == "tick"]
+    assert min(ticks) < 1.0 and any(t_kill - 0.5 < t <= t_kill + 0.3 for t in ticks)  # first life
+    assert max(ticks) > s["t_f"] and t_rejoin < t_kill + 10.0  # second life
+    assert not [t for t in ticks if t_kill + 0.3 < t < t_rejoin - 1e-6]
+    new = [r["seq"] for r in recs if r.get("k") == "sample" and r["t_k"] >= t_rejoin]
+    old = [r["seq"] for r in recs if r.get("k") == "sample" and r["t_k"] < t_rejoin]
+    assert new and min(new) == base + 1 > max(old)
+    assert abs(rejoined[0]["gamma"] - t_kill) < 5.0
+    gate_ev = read_records(out / "gate" / "gate_events.jsonl")
+    assert any(
+        e.get("sender") == 3 and e.get("seq", 0) > base and e["outcome"] == "delivered" for e in gate_ev
+    )
+    assert recs[-1]["k"] == "end" and recs[-1]["state"] == "arrived"
+    for vid in (1, 2, 4, 5):  # the others kept flying: a tick every 50 Hz period, no gap
+        t = np.array([r["t"] for r in _ticks(out, vid)])
+        assert np.diff(t).max() < 0.3, (vid, np.diff(t).max())
+        assert s["exit_codes"][f"agent_{vid}"] == 0
+
+
+@pytest.mark.timeout(240)
+def test_a_crashed_gate_restarts_and_the_fleet_flies_on(crash_run):
+    out, s, code, text, _, t_gate = crash_run
+    gate = [r for r in s["restarts"] if r["process"] == "gate"]
+    assert len(gate) == 1 and gate[0]["code"] == -9
+    ev = read_records(out / "gate" / "gate_events.jsonl")
+    assert sum(e["outcome"] == "mission_start" for e in ev) == 2  # the new life got the announcement
+    after = [e for e in ev if e["outcome"] == "delivered" and e["t"] > t_gate + 1.0]
+    assert len({e["sender"] for e in after}) >= 3, after
+    assert (out / "gate" / "status_life1.json").exists()
+    assert s["deliveries"] >= sum(e["outcome"] == "delivered" for e in ev)  # the killed life's too
+    for vid in s["exit_codes"]:
+        if vid.startswith("agent_") and "~" not in vid:
+            assert s["exit_codes"][vid] == 0
+    assert all(_gone(pid) for pid in _pids(out).values())
+
+
+# -- Ctrl-C --------------------------------------------------------------------------------------------
+@pytest.mark.timeout(240)
+def test_ctrl_c_mid_mission_ends_every_log_and_process_and_writes_the_summary(tmp_path):
+    out = tmp_path / "run"
+    with _launcher(out, PAPER) as proc:
+        t_int = _wait_mission_t(out, 4.0)
+        os.kill(proc.pid, signal.SIGINT)
+        text, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, text[-2000:]
+    s = json.loads((out / "summary.json").read_text())
+    assert s["interrupted"] == "SIGINT"
+    assert any("interrupted by SIGINT" in f for f in s["failures"]), s["failures"]
+    for vid in range(1, 6):
+        recs = read_records(out / f"agent_{vid}.jsonl")
+        assert recs[-1]["k"] == "end" and recs[-1]["state"] == "stopped", recs[-1]
+        assert recs[-1]["t"] >= t_int - 0.1
+    assert all(_gone(pid) for pid in _pids(out).values())
+    ev = (out / "gate" / "status.json").read_text()
+    assert json.loads(ev)["stopped"] is True
+
+
+# -- small scenarios for one or two external vehicles ----------------------------------------------
+def _line_scenario(path: Path, n: int, t_f: float = 10.0) -> Path:
+    import tomli_w
+
+    doc = {
+        "format": 1,
+        "mission": {
+            "name": path.stem,
+            "fleet": path.stem.replace(".", "_"),
+            "t_f": t_f,
+            "origin": [47.397742, 8.545594, 488.0],
+        },
+        "topology": {"kind": "periodic", "slot_s": 0.03, "digraphs": [[[2, 1], [1, 2]] if n == 2 else []]},
+        "vehicles": [
+            {"id": i, "control_points": [[10.0 * i, 7.0 * t_f * k / 3, 20.0] for k in range(4)]}
+            for i in range(1, n + 1)
+        ],
+    }
+    path.write_text(tomli_w.dumps(doc))
+    return path
+
+
+def _sitl(sc: Path, vid: int, tmp: Path, *extra: str):
+    return sitl_process(
+        "--scenario", str(sc), "--id", str(vid), "--speedup", "2", "--ekf-delay", "2", *extra, tmp=tmp
+    )
+
+
+@pytest.mark.timeout(240)
+def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
+    """Vehicle 2's URL is a socket that accepts and never speaks (a vehicle that does not boot): the
+    launcher waits --ready-timeout mission s, names vehicle 2 only, and nothing flies or is left over."""
+    sc = _line_scenario(tmp_path / "pair.toml", 2)
+    mute = socket.socket()
+    mute.bind(("127.0.0.1", 0))
+    mute.listen(1)
+    out = tmp_path / "run"
+    try:
+        with _sitl(sc, 1, tmp_path) as v1:
+            urls = f"tcp:127.0.0.1:{v1.port},tcp:127.0.0.1:{mute.getsockname()[1]}"
+            t0 = time.monotonic()
+            extra = ("--vehicles", "external", "--vehicle-urls", urls, "--ready-timeout", "40")
+            with _launcher(out, sc, *extra) as proc:
+                text, _ = proc.communicate(timeout=120)
+            wall = time.monotonic() - t0
+    finally:
+        mute.close()
+    assert proc.returncode == 1
+    s = json.loads((out / "summary.json").read_text())
+    msg = "; ".join(s["failures"])
+    assert "vehicles [2] not ready after 40 mission s" in msg, msg
+    assert 20.0 <= wall < 60.0
+    assert not [r for r in read_records(out / "agent_1.jsonl") if r.get("k") == "tick"]
+    assert all(_gone(pid) for pid in _pids(out).values())
+
+
+# -- the vehicle link lost -----------------------------------------------------------------------------
+@pytest.mark.timeout(240)
+def test_a_lost_vehicle_link_is_noticed_the_vehicle_holds_and_the_agent_recovers(tmp_path):
+    sc = _line_scenario(tmp_path / "solo.toml", 1, t_f=20.0)
+    out = tmp_path / "run"
+    tlog = tmp_path / "vehicle.tlog"
+    with _sitl(sc, 1, tmp_path, "--tlog", str(tlog)) as v1, TcpProxy(("127.0.0.1", v1.port)) as proxy:
+        extra = ("--vehicles", "external", "--vehicle-urls", f"tcp:127.0.0.1:{proxy.port}")
+        with _launcher(out, sc, *extra) as proc:
+            t_cut = _wait_mission_t(out, 3.0)
+            agent = _pids(out)["agent_1"]
+            wall_cut = time.time()
+            cpu0 = _cpu_s(agent)
+            proxy.cut()
+            time.sleep(5.0)  # 10 mission s: GUID_TIMEOUT (3 s), then braking from 7 m/s to the held point
+            cpu = (_cpu_s(agent) - cpu0) / 5.0
+            wall_restore = time.time()
+            proxy.restore()
+            text, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 0, text[-2000:]
+    recs = read_records(out / "agent_1.jsonl")
+    lost = [r for r in recs if r.get("msg") == "vehicle link lost"]
+    back = [r for r in recs if r.get("msg") == "vehicle link back"]
+    assert len(lost) == 1 and t_cut < lost[0]["t"] < t_cut + 1.0 + 0.5, lost  # --link-timeout 1 s
+    assert len(back) == 1 and back[0]["t"] > lost[0]["t"] + 4.0
+    assert cpu < 0.4, f"the agent used {cpu:.0%} of a core on a dead link"
+    assert proxy.connections >= 2  # pymavlink reconnected
+    ticks = [r["t"] for r in recs if r.get("k") == "tick"]
+    assert max(ticks) > sc_t_f(sc) and np.diff(ticks).max() < 0.3  # it kept its loop, and finished
+    # The vehicle held: its own telemetry (tlog) shows it at rest once GUID_TIMEOUT has passed.
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(tlog))
+    speeds = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        if wall_cut + 4.0 < m._timestamp < wall_restore:  # > 8 mission s after the cut
+            speeds.append(float(np.linalg.norm([m.vx, m.vy, m.vz])))
+    assert speeds and max(speeds) < 0.5, speeds[-5:]
+
+
+def sc_t_f(path: Path) -> float:
+    return load_scenario(path).t_f
