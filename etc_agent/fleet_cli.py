@@ -5,6 +5,9 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
 etc-fleet report DIR
+etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
+etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
+(``status`` and ``start`` are for a fleet deployed host by host: :mod:`etc_agent.operator_cli`.)
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from pathlib import Path
 
 from etc_agent.agent_cli import _nonneg, _positive, _triple
 from etc_agent.fleet import FleetOptions, run_fleet
+from etc_agent.operator_cli import add_operator_commands, run_operator
 from etc_agent.trigger import parse_comm
 from network.scenario import ScenarioError, load_scenario
 
@@ -52,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
     rep.add_argument("dir", type=Path)
+    add_operator_commands(sub)
     return p
 
 
@@ -62,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
         from etc_agent.report import main as report_main
 
         return report_main([str(args.dir)])
+    if args.cmd in ("status", "start"):
+        return run_operator(args)
     try:
         sc = load_scenario(args.scenario)
         parse_comm(args.comm, 0.03)

@@ -199,11 +199,8 @@ def _follow(mon: FleetMonitor, sc: Scenario, m: MissionAnnouncement, out: Print)
     return 1
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="etc-fleet", description="Watch and start a fleet deployed host by host."
-    )
-    sub = p.add_subparsers(dest="command", required=True)
+def add_operator_commands(sub: argparse._SubParsersAction) -> None:
+    """The ``status`` and ``start`` subcommands (of ``etc-fleet``), on the subparsers ``sub``."""
     for name, text in (
         ("status", "list the agents alive and their reports"),
         ("start", "check and announce"),
@@ -213,43 +210,54 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--zenoh", action="append", default=[], help="router endpoint (repeatable)")
         s.add_argument("--allow-non-loopback", action="store_true", help="allow a router on another host")
         s.add_argument("--scenario", type=Path, help="the fleet's scenario (its agents are expected)")
-        s.add_argument("--speedup", type=float, default=None, help="mission s per wall s (default 1)")
     st = sub.choices["status"]
     st.add_argument("--fleet", help="fleet name (when no scenario is given)")
     st.add_argument("--json", action="store_true", help="print JSON instead of a table")
     st.add_argument("--settle", type=float, default=1.0, help="wall s to listen before printing")
     sa = sub.choices["start"]
+    sa.add_argument("--speedup", type=float, default=None, help="mission s per wall s (default 1)")
     sa.add_argument("--lead", type=float, default=None, help="wall s from the announcement to mission t = 0")
     sa.add_argument("--ready-timeout", type=float, default=10.0, help="wall s to wait for every agent ready")
     sa.add_argument("--wait", action="store_true", help="follow the mission until every agent is done")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="etc-fleet", description="Watch and start a fleet deployed host by host."
+    )
+    add_operator_commands(p.add_subparsers(dest="cmd", required=True))
     return p
 
 
 def _resolve(args: argparse.Namespace) -> tuple[ZenohSettings, Scenario | None, float]:
     if args.deploy is not None:
         d = load_deployment(args.deploy)
-        return operator_settings(d), d.scenario, args.speedup or d.speedup
+        return operator_settings(d), d.scenario, getattr(args, "speedup", None) or d.speedup
     if not args.zenoh:
         raise EndpointError("give --zenoh ENDPOINT (the fleet's router) or --deploy FILE")
     settings = ZenohSettings("client", connect=tuple(args.zenoh), allow_non_loopback=args.allow_non_loopback)
     settings.validated()
     sc = load_scenario(args.scenario) if args.scenario is not None else None
-    return settings, sc, args.speedup or 1.0
+    return settings, sc, getattr(args, "speedup", None) or 1.0
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    return run_operator(build_parser().parse_args(argv))
+
+
+def run_operator(args: argparse.Namespace) -> int:
+    """``etc-fleet status`` / ``etc-fleet start`` from parsed arguments."""
     try:
         settings, sc, speedup = _resolve(args)
-        if sc is None and (args.command == "start" or not args.fleet):
+        if sc is None and (args.cmd == "start" or not args.fleet):
             raise ValueError(
                 "give --scenario FILE (or --deploy FILE)"
-                + ("" if args.command == "start" else " or --fleet NAME")
+                + ("" if args.cmd == "start" else " or --fleet NAME")
             )
-        if args.command == "start":
+        if args.cmd == "start":
             return start(settings, sc, speedup, args.lead, args.ready_timeout, args.wait, _print)
     except (DeployError, ScenarioError, EndpointError, ValueError) as exc:
-        print(f"etc-fleet {args.command}: {exc}", file=sys.stderr)
+        print(f"etc-fleet {args.cmd}: {exc}", file=sys.stderr)
         return 2
     fleet = sc.fleet if sc is not None else args.fleet
     ids = sc.ids if sc is not None else ()

@@ -248,7 +248,7 @@ def fly_across(scenario: Path, out: Path, speedup: float = 2.0, ekf_delay: float
             for vid in sc.ids
         }
         op_args = ["start", "--deploy", str(files["ground"]), "--ready-timeout", "150", "--wait"]
-        op = lab.python("ground", "etc_agent.operator_cli", op_args, logs / "operator.log")
+        op = lab.python("ground", "etc_agent.fleet_cli", op_args, logs / "operator.log")
         try:
             op_code = op.wait(timeout=150 + (sc.t_f + 40.0) / speedup)
         except subprocess.TimeoutExpired:
