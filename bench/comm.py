@@ -3,8 +3,10 @@
     .venv/bin/python bench/comm.py [--scenario FILE] [--processes] [--speedup 4]
 
 In process (default): the same agent, gate and SITL vehicle cores as ``etc-fleet run --inprocess``, from
-the run-up.  ``--processes`` also flies each option as the multi-process fleet (``etc_agent.fleet.run_fleet``)
-at ``--speedup``.  Bytes on the wire count every packet twice, agent -> gate and gate -> receiver, at
+the run-up, with two ETC variants beside the paper's law: a lower threshold (h = 0.015) and arrival
+regulation (k = 0.5).  ``--processes`` also flies each option as the multi-process fleet
+(``etc_agent.fleet.run_fleet``) at ``--speedup``.  Bytes on the wire count every packet twice, agent ->
+gate and gate -> receiver, at
 ``network.packet.SIZE`` plus the gate's stated per-packet overhead (``gate_rules.DEFAULT_OVERHEAD_BYTES``).
 Prints a markdown table; a command that prints figures, not a test.
 """
@@ -21,6 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.common import PAPER, WIRE_BYTES, fly, load_doc, machine_note, scenario_of, table  # noqa: E402
 
 COMMS = ("etc", "periodic:50", "periodic:100")
+#: ETC variants flown in process beside the paper's law: (label, scenario coordination overrides).
+VARIANTS = (("etc, h = 0.015", {"c1": 0.015}), ("etc, regulation k = 0.5", {"regulation_k": 0.5}))
 HEADERS = (
     "comm",
     "transmissions",
@@ -50,8 +54,12 @@ def row(comm: str, s: dict, base: dict) -> list:
 
 
 def summaries_inprocess(scenario: Path) -> dict[str, dict]:
-    sc = scenario_of(load_doc(scenario), str(scenario))
-    return {c: fly(sc, c).run.summary for c in COMMS}
+    doc = load_doc(scenario)
+    sc = scenario_of(doc, str(scenario))
+    out = {c: fly(sc, c).run.summary for c in COMMS}
+    for label, over in VARIANTS:
+        out[label] = fly(scenario_of(doc, str(scenario), **over), "etc").run.summary
+    return out
 
 
 def summaries_processes(scenario: Path, speedup: float) -> dict[str, dict]:
@@ -77,10 +85,10 @@ def summaries_processes(scenario: Path, speedup: float) -> dict[str, dict]:
 def print_table(title: str, sums: dict[str, dict]) -> None:
     base = sums["periodic:100"]
     print(f"\n{title}\n")
-    print(table(HEADERS, [row(c, sums[c], base) for c in COMMS]))
-    ev = sums["etc"].get("events")
-    if ev:
-        print(f"\nETC events per vehicle: {ev}")
+    print(table(HEADERS, [row(c, s, base) for c, s in sums.items()]))
+    for c, s in sums.items():
+        if c.startswith("etc") and s.get("events"):
+            print(f"{c}: events per vehicle {s['events']}")
 
 
 def main() -> int:

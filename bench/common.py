@@ -7,6 +7,7 @@ run-up (``sitl_vehicles``), the way ``etc-fleet run --inprocess`` does, and prin
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import sys
 import time
@@ -18,6 +19,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
 
 from etc_agent.agent_core import AgentCore  # noqa: E402
 from etc_agent.inprocess import FleetRun, prescribed_vehicles, run_inprocess, sitl_vehicles  # noqa: E402
@@ -120,3 +122,124 @@ def machine_note() -> str:
 
     load = os.getloadavg()
     return f"({os.cpu_count()} cores, load average {load[0]:.2f} at the end of the run)"
+
+
+# -- the multi-process fleet: its processes' CPU and memory, its agents' loop ----------------------------
+def proc_cpu_rss(pid: int) -> tuple[float, float] | None:
+    """(CPU seconds used: utime + stime, resident MiB) of a live process, from /proc; None once it is gone."""
+    import os
+
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        rss_kib = 0.0
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                rss_kib = float(line.split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"), rss_kib / 1024.0
+
+
+class ProcSampler:
+    """Samples CPU time and RSS of the processes named in ``<run folder>/run.json`` every ``period_s``
+    (wall) in a thread, from the moment the file appears until ``stop()``."""
+
+    def __init__(self, out: Path, period_s: float = 0.25) -> None:
+        import threading
+
+        self.out, self.period_s = Path(out), period_s
+        self.samples: list[tuple[float, dict[str, tuple[float, float]]]] = []
+        self.pids: dict[str, int] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        import json
+
+        while not self._stop.is_set():
+            if not self.pids:
+                with contextlib.suppress(OSError, ValueError, KeyError):
+                    self.pids = json.loads((self.out / "run.json").read_text())["pids"]
+            if self.pids:
+                snap = {n: v for n, p in self.pids.items() if (v := proc_cpu_rss(p)) is not None}
+                self.samples.append((time.time(), snap))
+            self._stop.wait(self.period_s)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def usage(self, w0: float, w1: float) -> dict[str, tuple[float, float]]:
+        """Per process: (CPU % of one core over the wall window [w0, w1], peak RSS MiB over the run)."""
+        inside = [s for s in self.samples if w0 <= s[0] <= w1]
+        out: dict[str, tuple[float, float]] = {}
+        if len(inside) < 2:
+            return out
+        (ta, a), (tb, b) = inside[0], inside[-1]
+        for name in b:
+            if name in a:
+                peak = max(s[1][name][1] for s in self.samples if name in s[1])
+                out[name] = (100.0 * (b[name][0] - a[name][0]) / (tb - ta), peak)
+        return out
+
+
+def by_role(usage: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float, int]]:
+    """Mean CPU % and mean peak RSS per role (gate, vehicle, agent), with the count of processes."""
+    roles: dict[str, list[tuple[float, float]]] = {}
+    for name, v in usage.items():
+        roles.setdefault(name.split("_")[0], []).append(v)
+    return {
+        r: (sum(c for c, _ in v) / len(v), sum(m for _, m in v) / len(v), len(v)) for r, v in roles.items()
+    }
+
+
+def mission_epoch(out: Path) -> float | None:
+    """The wall time of mission t = 0 from an agent log's "start announced" record."""
+    from etc_agent.agent_log import read_records
+
+    for log in sorted(Path(out).glob("agent_*.jsonl")):
+        for r in read_records(log):
+            if r.get("k") == "info" and r.get("msg") == "start announced":
+                return float(r["epoch"])
+    return None
+
+
+def tick_gaps(out: Path) -> dict:
+    """Per agent: the mission-time gaps between its consecutive tick records from t = 0."""
+    import numpy as np
+
+    from etc_agent.agent_log import read_records
+
+    gaps = {}
+    for log in sorted(Path(out).glob("agent_*.jsonl")):
+        t = [r["t"] for r in read_records(log) if r.get("k") == "tick" and r["t"] >= 0.0]
+        gaps[int(log.stem.split("_")[1])] = np.diff(np.array(t))
+    return gaps
+
+
+def fly_processes(scenario: Path, speedup: float, out: Path, comm: str = "etc", **opts) -> tuple[dict, dict]:
+    """Fly the multi-process fleet into ``out``; returns (summary, per-process usage over the mission)."""
+    from etc_agent.fleet import FleetOptions, run_fleet
+
+    sampler = ProcSampler(out)
+    try:
+        _, summary = run_fleet(
+            FleetOptions(
+                scenario=scenario,
+                speedup=speedup,
+                comm=comm,
+                out=out,
+                figures=False,
+                progress=False,
+                **opts,
+            )
+        )
+    finally:
+        sampler.stop()
+    epoch = mission_epoch(out)
+    usage = {}
+    if epoch is not None:
+        t_f = summary.get("t_f", 0.0)
+        usage = sampler.usage(epoch, epoch + t_f / speedup)
+    return summary, usage

@@ -12,14 +12,40 @@ mean after t = 1 s (see etc_agent/fault_sim.py); each the mean over the seeds.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from etc_agent.fault_sim import run_measured, with_network
-from network.scenario import load_scenario
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from etc_agent.fault_sim import run_measured, with_network  # noqa: E402
+from network.scenario import load_scenario  # noqa: E402
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper_5uav.toml"
+COLUMNS = ("spread", "tx", "deliveries", "lost", "mismatch_max", "mismatch_mean")
+
+
+def lossy_means(
+    comm: str, refresh: float, loss: float, latency: float, jitter: float, seeds: list[int]
+) -> dict[str, float]:
+    """The paper mission in process on a lossy, delayed gate: the means over ``seeds`` of ``COLUMNS``."""
+    sc0 = load_scenario(PAPER)
+    rows = []
+    for seed in seeds:
+        run = run_measured(with_network(sc0, loss, latency, jitter, seed), comm, refresh)
+        s = run.summary
+        rows.append(
+            (
+                s["arrival_spread_s"],
+                s["transmissions"],
+                s["deliveries"],
+                run.gate.counters["dropped_loss"],
+                run.meter.worst(2.0),
+                run.meter.mean(1.0),
+            )
+        )
+    return dict(zip(COLUMNS, np.mean(np.array(rows, dtype=float), axis=0), strict=True))
 
 
 def main() -> None:
@@ -30,7 +56,6 @@ def main() -> None:
     ap.add_argument("--seeds", default="1,2,3,4")
     ap.add_argument("--refresh", default="0.25,0.5,1.0")
     args = ap.parse_args()
-    sc0 = load_scenario(PAPER)
     seeds = [int(s) for s in args.seeds.split(",")]
     modes = [("etc", 0.0)] + [("etc", float(r)) for r in args.refresh.split(",")] + [("periodic:100", 0.0)]
     print(
@@ -39,22 +64,7 @@ def main() -> None:
     )
     print(f"{'mode':<22}{'spread s':>10}{'tx':>8}{'deliv':>8}{'lost':>7}{'mm max':>9}{'mm mean':>9}")
     for comm, refresh in modes:
-        rows = []
-        for seed in seeds:
-            sc = with_network(sc0, args.loss, args.latency, args.jitter, seed)
-            run = run_measured(sc, comm, refresh)
-            s = run.summary
-            rows.append(
-                (
-                    s["arrival_spread_s"],
-                    s["transmissions"],
-                    s["deliveries"],
-                    run.gate.counters["dropped_loss"],
-                    run.meter.worst(2.0),
-                    run.meter.mean(1.0),
-                )
-            )
-        m = np.mean(np.array(rows, dtype=float), axis=0)
+        m = list(lossy_means(comm, refresh, args.loss, args.latency, args.jitter, seeds).values())
         name = comm if refresh == 0 else f"{comm} refresh {refresh:g} s"
         print(f"{name:<22}{m[0]:>10.4f}{m[1]:>8.0f}{m[2]:>8.0f}{m[3]:>7.0f}{m[4]:>9.4f}{m[5]:>9.4f}")
 

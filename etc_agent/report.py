@@ -119,7 +119,7 @@ def read_vehicle_log(path: Path, vid: int) -> VehicleLog:
     )
 
 
-GATE_OUTCOMES = ("delivered", "dropped_inactive_edge", "dropped_loss", "rejected")
+GATE_OUTCOMES = ("delivered", "dropped_inactive_edge", "dropped_loss", "dropped_late", "rejected")
 
 
 def _int(x: object) -> bool:
@@ -439,6 +439,7 @@ def fig_events(run: RunData, out: Path) -> Path:
 _DROP_STYLE = {
     "dropped_inactive_edge": dict(marker="x", color="0.45", s=24, lw=1.0, label="dropped: inactive edge"),
     "dropped_loss": dict(marker="x", color="tab:red", s=22, lw=1.2, label="dropped: loss"),
+    "dropped_late": dict(marker="x", color="tab:orange", s=22, lw=1.2, label="dropped: late"),
 }
 
 

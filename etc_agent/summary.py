@@ -87,7 +87,7 @@ def summarize(
         "max_path_error_m_after_5s": after(epf_grid, 5.0, running),
         "min_separation_m": min_sep,
         "dropped_packets": int(
-            gate_counts.get("dropped_inactive_edge", 0) + gate_counts.get("dropped_loss", 0)
+            sum(gate_counts.get(k, 0) for k in ("dropped_inactive_edge", "dropped_loss", "dropped_late"))
         ),
         "rejected_packets": int(gate_counts.get("rejected", 0) + sum(tr.rejected for tr in traces)),
     }

@@ -6,14 +6,9 @@ launcher, agents, gate and bundled SITL vehicles over loopback at speedup 2."""
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
-import os
-import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,14 +17,22 @@ import pytest
 
 from etc_agent.agent_log import read_records
 from etc_agent.fault_sim import run_measured, with_network, with_partition
-from etc_agent.fleet import last_tick
 from etc_agent.inprocess import PrescribedErrorVehicle, prescribed_vehicles, run_inprocess
 from network.scenario import load_scenario
 from tests.integration.conftest_sitl import sitl_process
+from tests.integration.fleet_procs import (
+    PAPER,
+    cpu_seconds,
+    fly_interrupted,
+    fly_with_crashes,
+    gone,
+    launcher,
+    line_scenario,
+    pids,
+    wait_mission_t,
+)
 from tests.integration.tcp_proxy import TcpProxy
 
-ROOT = Path(__file__).resolve().parents[2]
-PAPER = ROOT / "scenarios" / "paper_5uav.toml"
 pytestmark = pytest.mark.integration
 
 
@@ -118,67 +121,14 @@ def test_a_vehicle_cut_off_for_three_seconds_recoordinates_when_it_is_back():
     assert run.summary["arrival_spread_s"] < 0.1
 
 
-# -- process faults: helpers -------------------------------------------------------------------------
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
-@contextlib.contextmanager
-def _launcher(out: Path, scenario: Path, *extra: str):
-    """``etc-fleet run`` as a process in its own session; killed (group) at the end whatever happens."""
-    cmd = [sys.executable, "-m", "etc_agent.fleet_cli", "run", str(scenario), "--speedup", "2"]
-    cmd += ["--out", str(out), "--no-figures", "--quiet", *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    try:
-        yield proc
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        with contextlib.suppress(Exception):
-            proc.communicate(timeout=10)
-
-
-def _wait_mission_t(out: Path, t: float, timeout_wall: float = 150.0, vid: int = 1) -> float:
-    deadline = time.monotonic() + timeout_wall
-    while time.monotonic() < deadline:
-        r = last_tick(out / f"agent_{vid}.jsonl")
-        if r is not None and r["t"] >= t:
-            return r["t"]
-        time.sleep(0.05)
-    raise AssertionError(f"mission time {t} not reached in {timeout_wall} s")
-
-
-def _pids(out: Path) -> dict[str, int]:
-    return json.loads((out / "run.json").read_text())["pids"]
-
-
-def _ticks(out: Path, vid: int) -> list[dict]:
-    return [r for r in read_records(out / f"agent_{vid}.jsonl") if r.get("k") == "tick"]
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 # -- an agent crashing, the gate crashing ------------------------------------------------------------
 @pytest.fixture(scope="module")
 def crash_run(tmp_path_factory):
     """Paper mission at speedup 2 with supervision and a 0.5 s refresh: agent 3 is killed at t = 6 s,
     the gate at t = 12 s (SIGKILL, no chance to clean up)."""
     out = tmp_path_factory.mktemp("crash") / "run"
-    extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
-    with _launcher(out, PAPER, *extra) as proc:
-        t_agent = _wait_mission_t(out, 6.0)
-        os.kill(_pids(out)["agent_3"], signal.SIGKILL)
-        t_gate = _wait_mission_t(out, 12.0)
-        os.kill(_pids(out)["gate"], signal.SIGKILL)
-        text, _ = proc.communicate(timeout=150)
-    return out, json.loads((out / "summary.json").read_text()), proc.returncode, text, t_agent, t_gate
+    summary, code, text, t_agent, t_gate = fly_with_crashes(out)
+    return out, summary, code, text, t_agent, t_gate
 
 
 @pytest.mark.timeout(240)
@@ -208,7 +158,7 @@ def test_a_crashed_agent_rejoins_and_all_five_arrive(crash_run):
     )
     assert recs[-1]["k"] == "end" and recs[-1]["state"] == "arrived"
     for vid in (1, 2, 4, 5):  # the others kept flying: a tick every 50 Hz period, no gap
-        t = np.array([r["t"] for r in _ticks(out, vid)])
+        t = np.array([r["t"] for r in ticks(out, vid)])
         assert np.diff(t).max() < 0.3, (vid, np.diff(t).max())
         assert s["exit_codes"][f"agent_{vid}"] == 0
 
@@ -227,52 +177,27 @@ def test_a_crashed_gate_restarts_and_the_fleet_flies_on(crash_run):
     for vid in s["exit_codes"]:
         if vid.startswith("agent_") and "~" not in vid:
             assert s["exit_codes"][vid] == 0
-    assert all(_gone(pid) for pid in _pids(out).values())
+    assert all(gone(pid) for pid in pids(out).values())
 
 
 # -- Ctrl-C --------------------------------------------------------------------------------------------
 @pytest.mark.timeout(240)
 def test_ctrl_c_mid_mission_ends_every_log_and_process_and_writes_the_summary(tmp_path):
     out = tmp_path / "run"
-    with _launcher(out, PAPER) as proc:
-        t_int = _wait_mission_t(out, 4.0)
-        os.kill(proc.pid, signal.SIGINT)
-        text, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 1, text[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    s, code, text, t_int = fly_interrupted(out)
+    assert code == 1, text[-2000:]
     assert s["interrupted"] == "SIGINT"
     assert any("interrupted by SIGINT" in f for f in s["failures"]), s["failures"]
     for vid in range(1, 6):
         recs = read_records(out / f"agent_{vid}.jsonl")
         assert recs[-1]["k"] == "end" and recs[-1]["state"] == "stopped", recs[-1]
         assert recs[-1]["t"] >= t_int - 0.1
-    assert all(_gone(pid) for pid in _pids(out).values())
+    assert all(gone(pid) for pid in pids(out).values())
     ev = (out / "gate" / "status.json").read_text()
     assert json.loads(ev)["stopped"] is True
 
 
 # -- small scenarios for one or two external vehicles ----------------------------------------------
-def _line_scenario(path: Path, n: int, t_f: float = 10.0) -> Path:
-    import tomli_w
-
-    doc = {
-        "format": 1,
-        "mission": {
-            "name": path.stem,
-            "fleet": path.stem.replace(".", "_"),
-            "t_f": t_f,
-            "origin": [47.397742, 8.545594, 488.0],
-        },
-        "topology": {"kind": "periodic", "slot_s": 0.03, "digraphs": [[[2, 1], [1, 2]] if n == 2 else []]},
-        "vehicles": [
-            {"id": i, "control_points": [[10.0 * i, 7.0 * t_f * k / 3, 20.0] for k in range(4)]}
-            for i in range(1, n + 1)
-        ],
-    }
-    path.write_text(tomli_w.dumps(doc))
-    return path
-
-
 def _sitl(sc: Path, vid: int, tmp: Path, *extra: str):
     return sitl_process(
         "--scenario", str(sc), "--id", str(vid), "--speedup", "2", "--ekf-delay", "2", *extra, tmp=tmp
@@ -283,7 +208,7 @@ def _sitl(sc: Path, vid: int, tmp: Path, *extra: str):
 def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
     """Vehicle 2's URL is a socket that accepts and never speaks (a vehicle that does not boot): the
     launcher waits --ready-timeout mission s, names vehicle 2 only, and nothing flies or is left over."""
-    sc = _line_scenario(tmp_path / "pair.toml", 2)
+    sc = line_scenario(tmp_path / "pair.toml", 2)
     mute = socket.socket()
     mute.bind(("127.0.0.1", 0))
     mute.listen(1)
@@ -293,7 +218,7 @@ def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
             urls = f"tcp:127.0.0.1:{v1.port},tcp:127.0.0.1:{mute.getsockname()[1]}"
             t0 = time.monotonic()
             extra = ("--vehicles", "external", "--vehicle-urls", urls, "--ready-timeout", "40")
-            with _launcher(out, sc, *extra) as proc:
+            with launcher(out, sc, *extra) as proc:
                 text, _ = proc.communicate(timeout=120)
             wall = time.monotonic() - t0
     finally:
@@ -304,25 +229,25 @@ def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
     assert "vehicles [2] not ready after 40 mission s" in msg, msg
     assert 20.0 <= wall < 60.0
     assert not [r for r in read_records(out / "agent_1.jsonl") if r.get("k") == "tick"]
-    assert all(_gone(pid) for pid in _pids(out).values())
+    assert all(gone(pid) for pid in pids(out).values())
 
 
 # -- the vehicle link lost -----------------------------------------------------------------------------
 @pytest.mark.timeout(240)
 def test_a_lost_vehicle_link_is_noticed_the_vehicle_holds_and_the_agent_recovers(tmp_path):
-    sc = _line_scenario(tmp_path / "solo.toml", 1, t_f=20.0)
+    sc = line_scenario(tmp_path / "solo.toml", 1, t_f=20.0)
     out = tmp_path / "run"
     tlog = tmp_path / "vehicle.tlog"
     with _sitl(sc, 1, tmp_path, "--tlog", str(tlog)) as v1, TcpProxy(("127.0.0.1", v1.port)) as proxy:
         extra = ("--vehicles", "external", "--vehicle-urls", f"tcp:127.0.0.1:{proxy.port}")
-        with _launcher(out, sc, *extra) as proc:
-            t_cut = _wait_mission_t(out, 3.0)
-            agent = _pids(out)["agent_1"]
+        with launcher(out, sc, *extra) as proc:
+            t_cut = wait_mission_t(out, 3.0)
+            agent = pids(out)["agent_1"]
             wall_cut = time.time()
-            cpu0 = _cpu_s(agent)
+            cpu0 = cpu_seconds(agent)
             proxy.cut()
             time.sleep(5.0)  # 10 mission s: GUID_TIMEOUT (3 s), then braking from 7 m/s to the held point
-            cpu = (_cpu_s(agent) - cpu0) / 5.0
+            cpu = (cpu_seconds(agent) - cpu0) / 5.0
             wall_restore = time.time()
             proxy.restore()
             text, _ = proc.communicate(timeout=120)

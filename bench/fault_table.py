@@ -1,0 +1,148 @@
+"""The README's fault table: each fault injected into the paper mission, what happened, arrival spread,
+messages and data lost.
+
+    .venv/bin/python bench/fault_table.py [--skip-processes]
+
+* a lossy, delayed gate (20% loss, 50 ms delay; seeds 1-4, means), plain ETC against the robust mode
+  (``--refresh 0.25``) and the 100 Hz baseline, in process (``etc_agent.fault_sim``);
+* vehicle 3 cut off (no edge in or out) for 3 s from t = 5 s, in process;
+* as real processes at speedup 2 (tests/integration/fleet_procs.py, the fault tests' own harness):
+  agent 3 and then the gate killed with SIGKILL at t = 6 s and 12 s under ``--restart-agents
+  --restart-gate --refresh 0.5``; the launcher interrupted with SIGINT (Ctrl-C) at t = 4 s.
+
+*Data lost* is checked, not assumed: every agent log must end with its ``end`` record, every surviving
+agent's ticks must have no gap over 0.3 mission s, and the summary's deliveries must not be below the
+gate's flushed event log.  The vehicle link lost and a peer that never starts are in the fault tests
+(tests/integration/test_faults.py) with their own assertions.  A command that prints figures, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.common import machine_note, table  # noqa: E402
+from bench.faults import lossy_means  # noqa: E402
+from etc_agent.agent_log import read_records  # noqa: E402
+from etc_agent.fault_sim import run_measured, with_partition  # noqa: E402
+from network.scenario import load_scenario  # noqa: E402
+from tests.integration.fleet_procs import PAPER, fly_interrupted, fly_with_crashes, ticks  # noqa: E402
+
+HEADERS = ("fault", "what happened", "arrival spread ms", "messages (deliveries)", "data lost")
+
+
+def ms(x: float | None) -> str:
+    return "-" if x is None else f"{1e3 * x:.1f}"
+
+
+def lossy_rows() -> list[list]:
+    rows = []
+    for label, comm, refresh in (
+        ("plain ETC", "etc", 0.0),
+        ("ETC + refresh 0.25 s", "etc", 0.25),
+        ("periodic 100 Hz", "periodic:100", 0.0),
+    ):
+        m = lossy_means(comm, refresh, 0.2, 0.05, 0.0, [1, 2, 3, 4])
+        rows.append(
+            [
+                f"20% loss + 50 ms delay, {label}",
+                f"all arrive; worst estimate mismatch {m['mismatch_max']:.3f} (h = 0.03)",
+                ms(m["spread"]),
+                f"{m['deliveries']:.0f}",
+                "none",
+            ]
+        )
+    return rows
+
+
+def partition_row() -> list:
+    sc = load_scenario(PAPER)
+    base = run_measured(sc)
+    run = run_measured(with_partition(sc, 3, 5.0, 8.0))
+    t = np.array(run.traces[0].t)
+    g = np.array([tr.gamma for tr in run.traces])
+    spread = g.max(axis=0) - g.min(axis=0)
+    during = float(spread[(t >= 5.0) & (t < 8.0)].max())
+    after = float(spread[t >= 14.0].max())
+    return [
+        "vehicle 3 cut off for 3 s (t = 5-8 s)",
+        f"gamma spread {during:.3f} while cut, {after:.3f} after t = 14 s; owed sample sent on the first "
+        f"active edge (connected fleet: {base.summary['arrival_spread_s'] * 1e3:.1f} ms spread)",
+        ms(run.summary["arrival_spread_s"]),
+        str(run.summary["deliveries"]),
+        "none",
+    ]
+
+
+def logs_complete(out: Path, survivors: tuple[int, ...]) -> str:
+    """ "none" if every agent log ends with ``end`` and the survivors' ticks have no gap > 0.3 s."""
+    problems = []
+    for vid in (1, 2, 3, 4, 5):
+        recs = read_records(out / f"agent_{vid}.jsonl")
+        if not recs or recs[-1].get("k") != "end":
+            problems.append(f"agent {vid}: no end record")
+        t = np.array([r["t"] for r in ticks(out, vid)])
+        if vid in survivors and t.size > 1 and np.diff(t).max() > 0.3:
+            problems.append(f"agent {vid}: tick gap {np.diff(t).max():.2f} s")
+    return "none" if not problems else "; ".join(problems)
+
+
+def process_rows(tmp: Path) -> list[list]:
+    out = tmp / "crash"
+    s, code, _, t_a, t_g = fly_with_crashes(out)
+    ev = read_records(out / "gate" / "gate_events.jsonl")
+    logged = sum(e.get("outcome") == "delivered" for e in ev)
+    rejoin = [r for r in read_records(out / "agent_3.jsonl") if r.get("msg") == "rejoined"]
+    down = f"{rejoin[0]['t'] - t_a:.1f} s" if rejoin else "never"
+    lost = logs_complete(out, (1, 2, 4, 5))
+    if s["deliveries"] < logged:
+        lost += f"; summary deliveries {s['deliveries']} < logged {logged}"
+    arrived = sum(a is not None for a in s["arrival_s"])
+    rows = [
+        [
+            f"agent 3 SIGKILLed at t = {t_a:.1f} s, gate at t = {t_g:.1f} s (restarted)",
+            f"exit {code}; agent 3 rejoined after {down} from its vehicle's state; gate restarted "
+            f"({len(s['restarts'])} restarts); {arrived}/5 arrived; the others flew on their estimates",
+            ms(s["arrival_spread_s"]),
+            str(s["deliveries"]),
+            lost,
+        ]
+    ]
+    out = tmp / "sigint"
+    s, code, _, t_i = fly_interrupted(out)
+    ends = [read_records(out / f"agent_{v}.jsonl")[-1] for v in (1, 2, 3, 4, 5)]
+    stopped = sum(r.get("k") == "end" and r.get("state") == "stopped" for r in ends)
+    rows.append(
+        [
+            f"Ctrl-C (SIGINT) to the launcher at t = {t_i:.1f} s",
+            f"exit {code}; summary written (interrupted {s['interrupted']}); {stopped}/5 logs end 'stopped'",
+            "-",
+            str(s["deliveries"]),
+            logs_complete(out, (1, 2, 3, 4, 5)),
+        ]
+    )
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--skip-processes", action="store_true", help="only the in-process faults")
+    args = ap.parse_args()
+    rows = lossy_rows() + [partition_row()]
+    if not args.skip_processes:
+        with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
+            rows += process_rows(Path(tmp))
+    print(f"\nfaults on {PAPER.name}\n")
+    print(table(HEADERS, rows))
+    print(f"\n{machine_note()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""The launcher as a child process, and the faults done to it: shared by the fault tests
+(tests/integration/test_faults.py) and the fault table (bench/fault_table.py).
+
+Every process is started in its own session and the whole group is killed at the end, whatever
+happens; faults are injected by pid (from the run folder's ``run.json``), never by name."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from etc_agent.agent_log import read_records
+from etc_agent.fleet import last_tick
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "scenarios" / "paper_5uav.toml"
+
+
+def gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@contextlib.contextmanager
+def launcher(out: Path, scenario: Path, *extra: str, speedup: float = 2.0):
+    """``etc-fleet run`` as a process in its own session; killed (group) at the end whatever happens."""
+    cmd = [sys.executable, "-m", "etc_agent.fleet_cli", "run", str(scenario), "--speedup", repr(speedup)]
+    cmd += ["--out", str(out), "--no-figures", "--quiet", *extra]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(Exception):
+            proc.communicate(timeout=10)
+
+
+def wait_mission_t(out: Path, t: float, timeout_wall: float = 150.0, vid: int = 1) -> float:
+    """Wait until agent ``vid`` logged a tick at mission time >= ``t``; that tick's time."""
+    deadline = time.monotonic() + timeout_wall
+    while time.monotonic() < deadline:
+        r = last_tick(out / f"agent_{vid}.jsonl")
+        if r is not None and r["t"] >= t:
+            return r["t"]
+        time.sleep(0.05)
+    raise AssertionError(f"mission time {t} not reached in {timeout_wall} s")
+
+
+def pids(out: Path) -> dict[str, int]:
+    return json.loads((out / "run.json").read_text())["pids"]
+
+
+def ticks(out: Path, vid: int) -> list[dict]:
+    return [r for r in read_records(out / f"agent_{vid}.jsonl") if r.get("k") == "tick"]
+
+
+def cpu_seconds(pid: int) -> float:
+    """CPU seconds (utime + stime) a live process has used, from /proc/<pid>/stat."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def fly_with_crashes(
+    out: Path, t_agent: float = 6.0, t_gate: float = 12.0
+) -> tuple[dict, int, str, float, float]:
+    """The paper mission at speedup 2 with supervision and a 0.5 s refresh: agent 3 is killed at mission
+    ``t_agent``, the gate at ``t_gate`` (SIGKILL, no chance to clean up).  Returns (summary, exit code,
+    launcher output, the kill times)."""
+    extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
+    with launcher(out, PAPER, *extra) as proc:
+        ta = wait_mission_t(out, t_agent)
+        os.kill(pids(out)["agent_3"], signal.SIGKILL)
+        tg = wait_mission_t(out, t_gate)
+        os.kill(pids(out)["gate"], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=150)
+    summary = json.loads((out / "summary.json").read_text())
+    return summary, proc.returncode, text.decode(errors="replace"), ta, tg
+
+
+def fly_interrupted(out: Path, t: float = 4.0) -> tuple[dict, int, str, float]:
+    """The paper mission at speedup 2, the launcher sent SIGINT (Ctrl-C) at mission ``t``."""
+    with launcher(out, PAPER) as proc:
+        t_int = wait_mission_t(out, t)
+        os.kill(proc.pid, signal.SIGINT)
+        text, _ = proc.communicate(timeout=60)
+    summary = json.loads((out / "summary.json").read_text())
+    return summary, proc.returncode, text.decode(errors="replace"), t_int
+
+
+def line_scenario(path: Path, n: int, t_f: float = 10.0) -> Path:
+    """A scenario of ``n`` vehicles flying parallel 7 m/s lines 10 m apart (two: one edge each way)."""
+    import tomli_w
+
+    doc = {
+        "format": 1,
+        "mission": {
+            "name": path.stem,
+            "fleet": path.stem.replace(".", "_"),
+            "t_f": t_f,
+            "origin": [47.397742, 8.545594, 488.0],
+        },
+        "topology": {"kind": "periodic", "slot_s": 0.03, "digraphs": [[[2, 1], [1, 2]] if n == 2 else []]},
+        "vehicles": [
+            {"id": i, "control_points": [[10.0 * i, 7.0 * t_f * k / 3, 20.0] for k in range(4)]}
+            for i in range(1, n + 1)
+        ],
+    }
+    path.write_text(tomli_w.dumps(doc))
+    return path
