@@ -7,11 +7,14 @@ Both are small UTF-8 JSON objects (at most :data:`MAX_BYTES`), versioned by ``"v
 Mission announcement, key ``etc/<fleet>/mission``::
 
     {"v": 1, "type": "mission", "fleet": "paper5", "kind": "start" | "abort",
-     "epoch": 1718000000.25, "speedup": 1.0, "t_f": 21.1, "reason": ""}
+     "epoch": 1718000000.25, "speedup": 1.0, "t_f": 21.1, "reason": "", "sent": 1717999997.9}
 
 ``epoch`` is wall-clock seconds (``time.time()`` scale): mission time is ``speedup * (wall - epoch)``
-(:class:`network.clock.MissionClock`).  ``abort`` tells every process to stop the mission (``reason`` says
-why); it carries the epoch of the mission it aborts.
+(:class:`network.clock.MissionClock`).  ``sent`` (optional: omitted when None, and an announcement
+without it still decodes) is the sender's wall time of sending, for the receivers' clock offset
+measurement ``offset = wall at receipt - sent``; it is not part of the mission (:class:`MissionLatch`
+treats two announcements that differ only in ``sent`` as the same).  ``abort`` tells every process to
+stop the mission (``reason`` says why); it carries the epoch of the mission it aborts.
 
 Status report, key ``etc/<fleet>/ready/<id>`` (the id in the key must match the body)::
 
@@ -24,7 +27,7 @@ from __future__ import annotations
 import json
 import math
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from network.clock import MissionClock
@@ -54,9 +57,14 @@ class MissionAnnouncement:
     t_f: float
     kind: str = "start"
     reason: str = ""
+    sent: float | None = None  # the sender's wall time of sending (time.time() scale), if it said
 
     def clock(self) -> MissionClock:
         return MissionClock(self.epoch, self.speedup)
+
+    def same_mission(self, other: MissionAnnouncement) -> bool:
+        """Equal in everything but ``sent`` (a resend of the same announcement)."""
+        return replace(self, sent=None) == replace(other, sent=None)
 
 
 @dataclass(frozen=True)
@@ -69,7 +77,7 @@ class AgentStatus:
     detail: str = ""
 
 
-def _load(data: bytes, type_: str, keys: set[str]) -> dict[str, Any]:
+def _load(data: bytes, type_: str, keys: set[str], optional: frozenset[str] = frozenset()) -> dict[str, Any]:
     if not isinstance(data, bytes | bytearray):
         raise MessageError("type", f"expected bytes, got {type(data).__name__}")
     if len(data) > MAX_BYTES:
@@ -84,8 +92,8 @@ def _load(data: bytes, type_: str, keys: set[str]) -> dict[str, Any]:
         raise MessageError("version", f"version {doc.get('v')!r}, this build speaks {VERSION}")
     if doc.get("type") != type_:
         raise MessageError("type", f"type {doc.get('type')!r}, expected {type_!r}")
-    if set(doc) != keys:
-        missing, extra = sorted(keys - set(doc)), sorted(set(doc) - keys)
+    if not keys <= set(doc) <= keys | optional:
+        missing, extra = sorted(keys - set(doc)), sorted(set(doc) - keys - optional)
         raise MessageError("fields", f"missing {missing}, unknown {extra}")
     return doc
 
@@ -117,6 +125,7 @@ def _fleet(doc: dict, fleet: str | None) -> str:
 
 
 _MISSION_KEYS = {"v", "type", "fleet", "kind", "epoch", "speedup", "t_f", "reason"}
+_MISSION_OPTIONAL = frozenset({"sent"})
 _STATUS_KEYS = {"v", "type", "fleet", "id", "state", "position_enu", "pid", "detail"}
 
 
@@ -131,6 +140,8 @@ def encode_mission(m: MissionAnnouncement) -> bytes:
         "t_f": m.t_f,
         "reason": m.reason,
     }
+    if m.sent is not None:
+        doc["sent"] = m.sent
     data = json.dumps(doc, allow_nan=False).encode()
     decode_mission(data)  # refuse to send what a receiver would reject
     return data
@@ -138,7 +149,7 @@ def encode_mission(m: MissionAnnouncement) -> bytes:
 
 def decode_mission(data: bytes, fleet: str | None = None) -> MissionAnnouncement:
     """Parse and validate an announcement (``fleet``: the expected fleet name, if known)."""
-    doc = _load(data, "mission", _MISSION_KEYS)
+    doc = _load(data, "mission", _MISSION_KEYS, _MISSION_OPTIONAL)
     return MissionAnnouncement(
         fleet=_fleet(doc, fleet),
         epoch=_number(doc, "epoch", *EPOCH_RANGE),
@@ -146,6 +157,7 @@ def decode_mission(data: bytes, fleet: str | None = None) -> MissionAnnouncement
         t_f=_number(doc, "t_f", 1e-6, 1e6),
         kind=_string(doc, "kind", KINDS),
         reason=_string(doc, "reason"),
+        sent=_number(doc, "sent", *EPOCH_RANGE) if "sent" in doc else None,
     )
 
 
@@ -200,9 +212,10 @@ class MissionLatch:
     """Which announcement a process goes by, from the messages it is offered (first valid start wins).
 
     Rules: an invalid message is counted ``rejected_<reason>``; the first valid ``start`` fixes the
-    mission; the same start again is a ``duplicate``; a start with other values is ``rejected_conflict``
-    (a stranger or a second launcher cannot move the clock of a running fleet); an ``abort`` is accepted
-    before the start or for the epoch of the current mission, else ``rejected_conflict``.
+    mission; the same start again (``sent`` aside) is a ``duplicate``; a start with other values is
+    ``rejected_conflict`` (a stranger or a second launcher cannot move the clock of a running fleet);
+    an ``abort`` is accepted before the start or for the epoch of the current mission, else
+    ``rejected_conflict``.
     """
 
     fleet: str
@@ -221,7 +234,7 @@ class MissionLatch:
                 if self.current is None:
                     self.current, outcome = m, "start"
                 else:
-                    outcome = "duplicate" if m == self.current else "rejected_conflict"
+                    outcome = "duplicate" if m.same_mission(self.current) else "rejected_conflict"
             elif self.current is None or m.epoch == self.current.epoch:
                 if self.aborted is None:
                     self.aborted = m

@@ -29,6 +29,33 @@ def test_mission_round_trip_and_clock():
     assert M.clock().wall_of(4.0) == pytest.approx(M.epoch + 1.0)
 
 
+def test_mission_sent_round_trip_and_backward_compatibility():
+    sent = MissionAnnouncement("paper5", M.epoch, 4.0, 21.1, sent=M.epoch - 2.5)
+    doc = json.loads(encode_mission(sent))
+    assert doc["sent"] == M.epoch - 2.5
+    assert decode_mission(encode_mission(sent), fleet="paper5") == sent
+    assert "sent" not in json.loads(encode_mission(M))  # None: omitted, so older decoders accept it
+    old = json.dumps({k: v for k, v in doc.items() if k != "sent"}).encode()  # an older sender
+    assert decode_mission(old) == M and decode_mission(old).sent is None
+    for bad in (12.0, "now", True, None):
+        with pytest.raises(MessageError) as exc:
+            decode_mission(mutate(doc, sent=bad))
+        assert exc.value.reason == "range"
+
+
+def test_latch_takes_a_resend_with_another_sent_as_a_duplicate():
+    from dataclasses import replace
+
+    from network.mission import MissionLatch
+
+    latch = MissionLatch("paper5")
+    first = replace(M, sent=M.epoch - 3.0)
+    assert latch.offer(encode_mission(first)) == "start"
+    assert latch.offer(encode_mission(replace(M, sent=M.epoch - 1.0))) == "duplicate"
+    assert latch.offer(encode_mission(M)) == "duplicate"
+    assert latch.current == first  # the first receipt's sent stays (the offset measured on it)
+
+
 def test_status_round_trip():
     s = AgentStatus("paper5", 3, "ready", (1.0, -2.5, 30.0), pid=4242, detail="at initial position")
     assert decode_status(encode_status(s), fleet="paper5", key_id=3) == s
