@@ -1,7 +1,9 @@
 """``etc-agent``: one UAV's agent process.
 
-    etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--comm etc|periodic:HZ]
-              [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT] [--refresh S] [--rejoin]
+    etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--zenoh ENDPOINT ...]
+              [--comm etc|periodic:HZ] [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
+              [--refresh S] [--rejoin] [--fleet-key-file PATH] [--signing-key-file PATH]
+              [--clock-max-offset S [--clock-source ntp|gps|system]] [--dry-run]
 
 Flight sequence (every timeout is in mission seconds, so it holds at any speedup):
 
@@ -17,6 +19,22 @@ Flight sequence (every timeout is in mission seconds, so it holds at any speedup
    SET_POSITION_TARGET_LOCAL_NED (pos + vel + acc) and publish the samples; log everything;
 5. after t_f plus ``--margin``: hold the final point and exit 0.  SIGTERM / Ctrl-C: log and exit cleanly.
 
+Zenoh: the agent is a client of the fleet's router; every ``--zenoh`` endpoint is given to its session
+(zenoh connects to the first that answers).  ``--fleet-key-file`` (:class:`network.auth.FleetSecret`): the
+session logs in with the fleet's credentials and samples go out and are accepted only as authenticated
+version 2 packets.  ``--signing-key-file``: MAVLink 2 signing on the vehicle link (the autopilot needs the
+same key).  A key file that cannot be used is a one-line message and exit 2.
+
+Clock: at step 3 the announcement's ``sent`` (the operator's wall time of sending) gives
+``offset = wall at receipt - sent``, logged as info "clock offset" (``offset_s``).  With
+``--clock-max-offset S`` the agent refuses to fly (exit 1) when :func:`etc_agent.deploy.clock_offset_problem`
+finds ``|offset| > S``.  An announcement without ``sent`` is not judged.
+
+``--dry-run``: step 1 only, then :func:`etc_agent.deploy.preflight_report` on the telemetry: one
+``CHECK <name>: ok`` or ``CHECK <name>: FAIL <problem>`` line per check and a ``PLAN`` line (ready point,
+trajectory start, run-up) on stdout, a status report ``stopped`` ("dry run passed") or ``failed`` (the
+problems) on zenoh, and exit 0 when every check passed, else 1.  It never changes mode, arms or takes off.
+
 Faults: the vehicle link silent for ``--link-timeout`` mission s is logged ("vehicle link lost") and the
 agent keeps coordinating on its last measurement without busy-waiting (the vehicle holds position on its
 setpoint timeout); "vehicle link back" when telemetry returns (pymavlink's TCP autoreconnect).
@@ -29,18 +47,28 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import signal
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+import zenoh
 
 from etc_agent.agent_core import AgentCore
 from etc_agent.agent_log import AgentLog
+from etc_agent.deploy import (
+    CLOCK_SOURCES,
+    ClockPart,
+    clock_offset_problem,
+    dry_run_plan,
+    preflight_report,
+)
 from etc_agent.peer_link import PeerLink
 from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
+from network.auth import FleetSecret, client_auth, packet_key, read_key_file
 from network.geo import LocalFrame
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, load_scenario
@@ -80,7 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="scenario file (TOML)")
     p.add_argument("--id", type=int, required=True, help="this vehicle's id in the scenario")
     p.add_argument("--mavlink", required=True, help="tcp:HOST:PORT, udpin:HOST:PORT or serial:DEV:BAUD")
-    p.add_argument("--zenoh", required=True, help="the fleet router's endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument(
+        "--zenoh",
+        action="append",
+        required=True,
+        help="the fleet router's endpoint, e.g. tcp/127.0.0.1:7447 (repeatable: every one is tried)",
+    )
     p.add_argument("--allow-non-loopback", action="store_true", help="allow a zenoh endpoint on another host")
     p.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ (continuous baseline)")
     p.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
@@ -99,6 +132,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--rejoin", action="store_true", help="restart mid-mission: resume from the vehicle's state"
+    )
+    p.add_argument("--fleet-key-file", type=Path, help="fleet key: zenoh credentials and packet MACs")
+    p.add_argument("--signing-key-file", type=Path, help="MAVLink 2 signing key of the vehicle link")
+    p.add_argument(
+        "--clock-max-offset",
+        type=_positive,
+        default=None,
+        metavar="S",
+        help="refuse to fly when the announcement's clock offset exceeds S wall seconds",
+    )
+    p.add_argument(
+        "--clock-source", choices=CLOCK_SOURCES, default="ntp", help="what keeps this host's clock (advice)"
+    )
+    p.add_argument(
+        "--dry-run", action="store_true", help="connect, check and plan; never change mode or arm (exit 0/1)"
     )
     return p
 
@@ -134,7 +182,8 @@ class Agent:
         print(f"etc-agent {self.vid}: {msg}", file=sys.stderr, flush=True)
 
     # -- 1-2: preflight -----------------------------------------------------------------------------
-    def preflight(self, veh: VehicleLink) -> None:
+    def connect(self, veh: VehicleLink) -> None:
+        """Step 1: the autopilot, its telemetry and the local frame."""
         kind = veh.connect(self.wall(60.0))
         self.info(f"connected to {kind.name} system {veh.target_system} at {veh.url}")
         veh.request_streams()
@@ -146,6 +195,10 @@ class Agent:
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
+
+    def preflight(self, veh: VehicleLink) -> None:
+        self.connect(veh)
+        kind = veh.kind
         here = veh.tm.pos_ned.copy()
 
         def hold_here() -> None:
@@ -211,6 +264,31 @@ class Agent:
         veh.wait(near, self.wall(120.0), what, every=send)
         self.info(f"reached {what}", pos_ned=veh.tm.pos_ned.tolist())
 
+    # -- dry run ------------------------------------------------------------------------------------
+    def dry_run(self, veh: VehicleLink) -> list[str]:
+        """Step 1, the preflight checks and the plan, printed (see the module doc); returns the problems.
+        Sends nothing that changes the vehicle's mode or arms it."""
+        try:
+            self.connect(veh)
+        except LinkError as exc:
+            if veh.kind is None:
+                raise  # no autopilot at all: nothing to check
+            self.info(f"dry run: {exc}")  # the checks below name what is missing
+        veh.poll()
+        report = preflight_report(veh.tm, self.sc, self.vid, origin=self.args.origin)
+        for name, problem in report:
+            print(f"CHECK {name}: {'ok' if problem is None else 'FAIL ' + problem}", flush=True)
+            self.log.write(
+                "info", t=None, msg="preflight check", name=name, ok=problem is None, problem=problem or ""
+            )
+        plan = dry_run_plan(self.sc, self.vid, self.frame, veh.tm.pos_ned)
+        print("PLAN " + json.dumps(plan), flush=True)
+        self.info("dry run plan", **plan)
+        problems = [p for _, p in report if p is not None]
+        verdict = "PASS" if not problems else f"FAIL ({len(problems)} of {len(report)} checks failed)"
+        print(f"DRY-RUN {verdict}", flush=True)
+        return problems
+
     # -- rejoining ---------------------------------------------------------------------------------
     def reconnect(self, veh: VehicleLink) -> None:
         """Step 1 only, for ``--rejoin``: the vehicle must already be armed and in GUIDED / OFFBOARD."""
@@ -271,6 +349,7 @@ class Agent:
             veh.poll()
             veh.send_setpoint(ready_ned)
             if m is not None:
+                self.check_clock(m, peer.mission_received_at or time.time())
                 if abs(m.speedup - self.args.speedup) > 1e-9:
                     raise AgentError(
                         f"the fleet announced speedup {m.speedup}, this agent runs {self.args.speedup}"
@@ -282,6 +361,19 @@ class Agent:
                 raise AgentError(f"the fleet was aborted before the start: {peer.aborted().reason}")
             if time.monotonic() > deadline:
                 raise AgentError(f"no start announcement within {self.args.start_timeout} mission s")
+
+    def check_clock(self, m: MissionAnnouncement, received_wall: float) -> None:
+        """Log the announcement's clock offset and, with ``--clock-max-offset``, refuse to fly when it is
+        too large (AgentError).  Nothing to measure without ``sent``."""
+        if m.sent is None:
+            return
+        self.info("clock offset", offset_s=received_wall - m.sent)
+        if self.args.clock_max_offset is None:
+            return
+        clock = ClockPart(self.args.clock_source, self.args.clock_max_offset)
+        problem = clock_offset_problem(received_wall, m.sent, clock)
+        if problem is not None:
+            raise AgentError(f"refusing to fly: {problem}")
 
     def fly(self, veh: VehicleLink, peer: PeerLink, m: MissionAnnouncement) -> None:
         clock = m.clock()
@@ -359,23 +451,43 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         mavlink_url(args.mavlink)
-        parse_endpoint(args.zenoh, allow_non_loopback=args.allow_non_loopback)
+        for ep in args.zenoh:
+            parse_endpoint(ep, allow_non_loopback=args.allow_non_loopback)
         sc = load_scenario(args.scenario)
         sc.vehicle(args.id)
+        secret = FleetSecret.load(args.fleet_key_file)  # KeyFileError is a ValueError
+        signing_key = read_key_file(args.signing_key_file) if args.signing_key_file else None
     except (ValueError, KeyError, EndpointError) as exc:
         print(f"etc-agent: {exc}", file=sys.stderr)
         return 2
     signal.signal(signal.SIGTERM, _raise_exit)
     agent = Agent(args, sc)
-    settings = ZenohSettings(mode="client", connect=(args.zenoh,), allow_non_loopback=args.allow_non_loopback)
+    settings = ZenohSettings(
+        mode="client",
+        connect=tuple(args.zenoh),
+        allow_non_loopback=args.allow_non_loopback,
+        auth=client_auth(secret),
+    )
     peer = None
+    ended = False
     state, detail, code = "stopped", "", 0
     try:
         with (
-            PeerLink(sc.fleet, args.id, settings, agent.core.filter) as peer,
-            VehicleLink(args.mavlink) as veh,
+            _join(
+                PeerLink(sc.fleet, args.id, settings, agent.core.filter, packet_key=packet_key(secret))
+            ) as peer,
+            VehicleLink(args.mavlink, signing_key=signing_key) as veh,
         ):
             peer.report("starting")
+            if args.dry_run:
+                problems = agent.dry_run(veh)
+                state = "failed" if problems else "stopped"
+                detail = "dry run: " + ("; ".join(problems) if problems else "every check passed")
+                code = 1 if problems else 0
+                agent.end(peer, state, detail)
+                ended = True
+                time.sleep(0.2)  # let the report leave before the session closes
+                return code
             if args.rejoin:
                 agent.reconnect(veh)
                 m = agent.resume(veh, peer)
@@ -386,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
             agent.fly(veh, peer, m)
             state = "arrived" if agent.core.coord.arrived else "stopped"
             agent.end(peer, state)
-            peer = None
+            ended = True
     except (AgentError, LinkError) as exc:
         state, detail, code = "failed", str(exc), 1
         agent.info(f"failed: {exc}")
@@ -395,10 +507,24 @@ def main(argv: list[str] | None = None) -> int:
         code = 0 if isinstance(exc, SystemExit) and exc.code in (0, 143, None) else 130
         agent.info("stopped by signal")
     finally:
-        if peer is not None or state != "arrived":
+        if not ended:
             agent.end(None, state, detail)
         agent.log.close()
     return code
+
+
+@contextlib.contextmanager
+def _join(peer: PeerLink):
+    """Enter ``peer``; a session zenoh refuses (no router, wrong fleet key) is an AgentError."""
+    try:
+        link = peer.__enter__()
+    except zenoh.ZError as exc:
+        eps = ", ".join(peer.settings.connect)
+        raise AgentError(f"cannot join the fleet's zenoh router at {eps}: {exc}") from None
+    try:
+        yield link
+    finally:
+        peer.__exit__(None, None, None)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,9 @@ the router).  Format 1::
     speedup = 1.0                    # mission seconds per wall second (1 for real vehicles)
 
     [zenoh]
-    mode = "client"                  # the agent's session: client (connect to a router) or peer
-    connect = ["tcp/10.0.0.1:7447"]  # router(s) (client) or the other peers' listen endpoints (peer)
-    listen = []                      # peer mode: this agent's own endpoint; gate: where the router listens
+    mode = "client"                  # the agent's session: always a client of the gate's router
+    connect = ["tcp/10.0.0.1:7447"]  # the router(s) the agent (and the operator) connects to
+    listen = []                      # gate: where the router listens
     allow_non_loopback = true        # required for endpoints outside 127.0.0.0/8
 
     [clock]
@@ -21,11 +21,7 @@ the router).  Format 1::
     max_offset_s = 0.05              # optional: largest tolerable offset from the announcement (see below)
 
     [security]                       # every field optional
-    zenoh_user = "uav3"
-    zenoh_password_file = "/etc/etc-fleet/uav3.password"
-    tls_root_ca = "/etc/etc-fleet/ca.pem"     # zenoh TLS (tls/ endpoints); cert + key for mutual TLS
-    tls_cert = "/etc/etc-fleet/uav3.pem"
-    tls_key = "/etc/etc-fleet/uav3.key"
+    fleet_key_file = "/etc/etc-fleet/fleet.key"               # the fleet key (network/auth.py)
     mavlink_signing_key_file = "/etc/etc-fleet/uav3.mavkey"   # 32-byte MAVLink 2 signing key
 
     [agent]                          # this host flies vehicle ``id``
@@ -42,12 +38,21 @@ the router).  Format 1::
     log_dir = "/var/log/etc-fleet/gate"
     status = "/var/log/etc-fleet/gate/status.json"
 
+Zenoh.  etc-agent is always a zenoh client (of the gate's router, through which every sample goes): an
+``[agent]`` host with ``zenoh.mode`` other than ``client`` is refused.  Endpoints are ``tcp/`` or ``udp/``
+(zenoh TLS / QUIC need certificates etc-fleet does not configure: the fleet key authenticates instead).
+
+Security.  ``fleet_key_file`` (:class:`network.auth.FleetSecret`): the gate admits only zenoh sessions
+with the fleet's credentials and forwards only packets with the fleet's MAC; agents and the operator's
+commands use the same key.  ``mavlink_signing_key_file``: the agent signs every MAVLink message and accepts
+only signed ones (the autopilot needs the same key).  Both files are read (and checked) at validation.
+
 Mission clock.  Every process computes ``t = speedup * (wall - epoch)`` from its own wall clock, so the hosts'
 clocks must agree (NTP on the radio network, or GPS time / PPS on each vehicle).  Offset measurement: the
 announcement carries the operator's wall time of sending ``sent``; at receipt each agent logs
 ``offset = time.time() - sent`` (:func:`clock_offset_problem` judges it).  That is the clock offset plus the
-one-way network delay, an upper bound on ``|offset|`` when the delay is small, and the agent refuses to fly
-(or warns, per deployment) when it exceeds ``clock.max_offset_s``.
+one-way network delay, an upper bound on ``|offset|`` when the delay is small.  With ``clock.max_offset_s``
+set, the agent refuses to fly when ``|offset|`` exceeds it (without it, it only logs the offset).
 
 Validation collects every problem with the field's dotted path (:class:`DeployError`), like scenario files.
 """
@@ -65,6 +70,7 @@ import numpy as np
 from etc_agent.agent_core import AgentCore
 from etc_agent.trigger import parse_comm
 from etc_agent.vehicle_link import Telemetry, mavlink_url
+from network.auth import FleetSecret, KeyFileError, client_auth, read_key_file
 from network.geo import LocalFrame
 from network.scenario import Scenario, ScenarioError, _Checker, load_scenario
 from network.zenoh_config import EndpointError, ZenohSettings
@@ -94,17 +100,13 @@ class ZenohPart:
 @dataclass(frozen=True)
 class ClockPart:
     source: str = "ntp"
-    max_offset_s: float | None = None  # None: the agent's default
+    max_offset_s: float | None = None  # None: the agent logs the offset without judging it
 
 
 @dataclass(frozen=True)
 class SecurityPart:
-    zenoh_user: str | None = None
-    zenoh_password_file: Path | None = None
-    tls_root_ca: Path | None = None
-    tls_cert: Path | None = None
-    tls_key: Path | None = None
-    mavlink_signing_key_file: Path | None = None
+    fleet_key_file: Path | None = None  # etc-gate / etc-agent / etc-fleet --fleet-key-file
+    mavlink_signing_key_file: Path | None = None  # etc-agent --signing-key-file
 
 
 @dataclass(frozen=True)
@@ -184,6 +186,22 @@ def _endpoints(c: _Checker, eps: tuple[str, ...], where: str, allow: bool) -> No
             ZenohSettings("peer", listen=(ep,), allow_non_loopback=allow).validated()
         except EndpointError as exc:
             c.problems.append(f"{where}[{k}]: {exc}")
+            continue
+        if ep.split("/", 1)[0] in ("tls", "quic"):
+            c.problems.append(
+                f"{where}[{k}]: {ep!r}: zenoh TLS / QUIC is not configured by etc-fleet; use tcp/ "
+                "(security.fleet_key_file authenticates sessions and packets)"
+            )
+
+
+def _key_file(c: _Checker, tbl: dict, key: str, base: Path) -> Path | None:
+    p = _path(c, tbl, key, "security", base, must_exist=True)
+    if p is not None and p.is_file():
+        try:
+            read_key_file(p)
+        except KeyFileError as exc:
+            c.problems.append(f"security.{key}: {exc}")
+    return p
 
 
 def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) -> Deployment:
@@ -229,17 +247,9 @@ def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) 
     clock = ClockPart(source, max_off)
 
     se = c.table(doc, "security", "security", required=False)
-    sec_files = ("zenoh_password_file", "tls_root_ca", "tls_cert", "tls_key", "mavlink_signing_key_file")
-    c.unknown(se, {"zenoh_user", *sec_files}, "security")
-    files = {k: _path(c, se, k, "security", base, must_exist=True) for k in sec_files}
-    security = SecurityPart(zenoh_user=_string(c, se, "zenoh_user", "security"), **files)
-    if (security.zenoh_user is None) != (security.zenoh_password_file is None):
-        c.problems.append("security: zenoh_user and zenoh_password_file go together")
-    if (security.tls_cert is None) != (security.tls_key is None):
-        c.problems.append("security: tls_cert and tls_key go together (mutual TLS)")
-    uses_tls = any(ep.startswith("tls/") for ep in (*zp.connect, *zp.listen))
-    if uses_tls and security.tls_root_ca is None:
-        c.problems.append("security.tls_root_ca: missing (a tls/ endpoint needs the fleet's CA)")
+    sec_files = ("fleet_key_file", "mavlink_signing_key_file")
+    c.unknown(se, set(sec_files), "security")
+    security = SecurityPart(**{k: _key_file(c, se, k, base) for k in sec_files})
 
     agent = _agent(c, doc, scenario, base) if "agent" in doc else None
     gate = _gate(c, doc, base, allow) if "gate" in doc else None
@@ -247,8 +257,8 @@ def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) 
         c.problems.append("this host runs nothing: add an [agent] or a [gate] table")
     if agent is not None and not zp.connect:
         c.problems.append("zenoh.connect: empty (an agent connects to the router or to its peers)")
-    if agent is not None and mode == "peer" and not zp.listen:
-        c.problems.append("zenoh.listen: empty (a peer-mode agent listens on an explicit endpoint)")
+    if agent is not None and mode in MODES and mode != "client":
+        c.bad("zenoh.mode", mode, "etc-agent is always a zenoh client of the gate's router (use client)")
     if gate is not None and not zp.listen:
         c.problems.append("zenoh.listen: empty (the gate's router listens on an explicit endpoint)")
     if c.problems:
@@ -319,26 +329,11 @@ def load_deployment(path: str | Path) -> Deployment:
 
 
 # -- command lines ----------------------------------------------------------------------------------
-def _security_flags(d: Deployment) -> list[str]:
-    """Flags for security options, emitted only when set (not yet in etc-agent / etc-gate: see RUNBOOK)."""
-    s, out = d.security, []
-    for flag, v in (
-        ("--zenoh-user", s.zenoh_user),
-        ("--zenoh-password-file", s.zenoh_password_file),
-        ("--zenoh-tls-root-ca", s.tls_root_ca),
-        ("--zenoh-tls-cert", s.tls_cert),
-        ("--zenoh-tls-key", s.tls_key),
-    ):
-        if v is not None:
-            out += [flag, str(v)]
-    return out
-
-
 def to_agent_argv(d: Deployment) -> list[str]:
     """The ``etc-agent`` arguments (without the program name) for this host's [agent]."""
     if d.agent is None:
         raise ValueError(f"deployment {d.path}: no [agent] table")
-    a, z = d.agent, d.zenoh
+    a, z, s = d.agent, d.zenoh, d.security
     argv = ["--scenario", str(d.scenario_path), "--id", str(a.id), "--mavlink", a.mavlink]
     for ep in z.connect:
         argv += ["--zenoh", ep]
@@ -356,16 +351,12 @@ def to_agent_argv(d: Deployment) -> list[str]:
     ]
     if a.origin is not None:
         argv += ["--origin", ",".join(repr(x) for x in a.origin)]
-    # Flags below are emitted only when set; etc-agent does not have them yet (see the report / RUNBOOK).
-    if z.mode != "client":
-        argv += ["--zenoh-mode", z.mode]
-        for ep in z.listen:
-            argv += ["--zenoh-listen", ep]
     if d.clock.max_offset_s is not None:
-        argv += ["--clock-max-offset", repr(d.clock.max_offset_s)]
-    argv += _security_flags(d)
-    if d.security.mavlink_signing_key_file is not None:
-        argv += ["--signing-key-file", str(d.security.mavlink_signing_key_file)]
+        argv += ["--clock-max-offset", repr(d.clock.max_offset_s), "--clock-source", d.clock.source]
+    if s.fleet_key_file is not None:
+        argv += ["--fleet-key-file", str(s.fleet_key_file)]
+    if s.mavlink_signing_key_file is not None:
+        argv += ["--signing-key-file", str(s.mavlink_signing_key_file)]
     if a.dry_run:
         argv.append("--dry-run")
     return argv
@@ -387,13 +378,19 @@ def to_gate_argv(d: Deployment) -> list[str]:
         argv += ["--log", str(g.log_dir)]
     if g.status is not None:
         argv += ["--status", str(g.status)]
-    return argv + _security_flags(d)
+    if d.security.fleet_key_file is not None:
+        argv += ["--fleet-key-file", str(d.security.fleet_key_file)]
+    return argv
 
 
-def operator_settings(d: Deployment) -> ZenohSettings:
-    """The zenoh session an operator on this host opens to watch and start the fleet."""
+def operator_settings(d: Deployment, fleet_key_file: Path | None = None) -> ZenohSettings:
+    """The zenoh session an operator on this host opens to watch and start the fleet, with the fleet
+    key's credentials (``fleet_key_file``, else the deployment's; reads the key: KeyFileError)."""
     eps = d.zenoh.connect or d.zenoh.listen
-    return ZenohSettings("client", connect=eps, allow_non_loopback=d.zenoh.allow_non_loopback)
+    secret = FleetSecret.load(fleet_key_file or d.security.fleet_key_file)
+    return ZenohSettings(
+        "client", connect=eps, allow_non_loopback=d.zenoh.allow_non_loopback, auth=client_auth(secret)
+    )
 
 
 # -- clock ------------------------------------------------------------------------------------------
@@ -436,6 +433,103 @@ MAV_STATE_EMERGENCY = 6
 MAV_LANDED_STATE_IN_AIR = 2
 
 
+def preflight_report(
+    tm: Telemetry,
+    scenario: Scenario,
+    vid: int,
+    now: float | None = None,
+    limits: PreflightLimits = PreflightLimits(),
+    origin: tuple[float, float, float] | None = None,
+) -> list[tuple[str, str | None]]:
+    """Every check made before arming vehicle ``vid``, in order, as ``(name, problem)`` with problem None
+    when it passes (``now`` on the same ``time.monotonic`` scale as ``tm.*_at``; ``origin`` overrides the
+    scenario's).  A check that needs what an earlier one found missing is left out (that one failed).
+
+    Checked: a fresh autopilot HEARTBEAT; not already armed, not in the air, not CRITICAL/EMERGENCY;
+    fresh LOCAL_POSITION_NED at rest; an EKF origin (GPS_GLOBAL_ORIGIN or HOME_POSITION) near the
+    scenario's origin; the ready point within reach; the planned speed within the limit."""
+    now = time.monotonic() if now is None else now
+    try:
+        scenario.vehicle(vid)
+    except KeyError as exc:
+        return [("vehicle in the scenario", str(exc.args[0]))]
+    out: list[tuple[str, str | None]] = []
+
+    def check(name: str, problem: str | None) -> None:
+        out.append((name, problem))
+
+    fresh_hb = tm.heartbeat_at > 0 and now - tm.heartbeat_at <= limits.heartbeat_max_age_s
+    check(
+        "heartbeat",
+        None if fresh_hb else f"no autopilot HEARTBEAT in the last {limits.heartbeat_max_age_s:.0f} s",
+    )
+    check(
+        "disarmed",
+        "the vehicle is already armed: the agent arms it itself (is another GCS flying it?)"
+        if tm.armed
+        else None,
+    )
+    in_air = tm.landed_state == MAV_LANDED_STATE_IN_AIR
+    check("on the ground", "the vehicle reports it is in the air: start from the ground" if in_air else None)
+    bad_state = tm.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY)
+    check(
+        "system status",
+        f"autopilot system status {tm.system_status} (CRITICAL / EMERGENCY)" if bad_state else None,
+    )
+    fresh = tm.pos_ned is not None and now - tm.pos_at <= limits.position_max_age_s
+    check(
+        "local position",
+        None
+        if fresh
+        else "no fresh LOCAL_POSITION_NED (streams not set, or no EKF position: check GPS and the EKF)",
+    )
+    if fresh and tm.vel_ned is not None:
+        speed = float(np.linalg.norm(tm.vel_ned))
+        moving = speed > limits.max_hover_speed_mps
+        check("at rest", f"the vehicle moves at {speed:.1f} m/s before arming" if moving else None)
+    geo = tm.origin or tm.home
+    check(
+        "EKF origin",
+        None
+        if geo is not None
+        else "no GPS_GLOBAL_ORIGIN / HOME_POSITION: the EKF origin is not set (no GPS fix?)",
+    )
+    core = AgentCore(scenario, vid)
+    if geo is not None:
+        frame = LocalFrame.from_geodetic(*geo, origin or scenario.origin)
+        d0 = float(np.linalg.norm(frame.origin_enu[:2]))
+        far = d0 > limits.max_origin_distance_m
+        check(
+            "origin near the scenario's",
+            f"the vehicle's EKF origin is {d0:.0f} m from the scenario's origin "
+            f"(> {limits.max_origin_distance_m:.0f} m): wrong scenario, origin or GPS"
+            if far
+            else None,
+        )
+        if fresh and not far:
+            here = frame.position_to_enu(tm.pos_ned)
+            transit = float(np.linalg.norm(core.runup.ready_point - here))
+            check(
+                "ready point in reach",
+                f"the ready point is {transit:.0f} m away (> {limits.max_transit_m:.0f} m): "
+                "move the vehicle to its start"
+                if transit > limits.max_transit_m
+                else None,
+            )
+    ts = np.linspace(0.0, scenario.t_f, 201)
+    vmax = max(float(np.linalg.norm(core.vel_path(t))) for t in ts) * max(
+        p for _, p in scenario.coordination.pace
+    )
+    check(
+        "planned speed",
+        f"the trajectory needs {vmax:.1f} m/s > {limits.max_planned_speed_mps:.1f} m/s allowed "
+        "(raise WPNAV_SPEED / MPC_XY_VEL_MAX and the limit, or replan)"
+        if vmax > limits.max_planned_speed_mps
+        else None,
+    )
+    return out
+
+
 def preflight_checks(
     tm: Telemetry,
     scenario: Scenario,
@@ -444,60 +538,32 @@ def preflight_checks(
     limits: PreflightLimits = PreflightLimits(),
     origin: tuple[float, float, float] | None = None,
 ) -> list[str]:
-    """The problems that forbid arming vehicle ``vid`` now (empty list: go), from its latest telemetry
-    (``now`` on the same ``time.monotonic`` scale as ``tm.*_at``; ``origin`` overrides the scenario's).
+    """The problems that forbid arming vehicle ``vid`` now (empty list: go): the failed checks of
+    :func:`preflight_report`."""
+    return [p for _, p in preflight_report(tm, scenario, vid, now, limits, origin) if p is not None]
 
-    Checked: a fresh autopilot HEARTBEAT; not already armed, not in the air, not CRITICAL/EMERGENCY;
-    fresh LOCAL_POSITION_NED at rest; an EKF origin (GPS_GLOBAL_ORIGIN or HOME_POSITION) near the
-    scenario's origin; the ready point within reach; the planned speed within the limit."""
-    now = time.monotonic() if now is None else now
-    problems: list[str] = []
-    try:
-        scenario.vehicle(vid)
-    except KeyError as exc:
-        return [str(exc.args[0])]
-    if tm.heartbeat_at <= 0 or now - tm.heartbeat_at > limits.heartbeat_max_age_s:
-        problems.append(f"no autopilot HEARTBEAT in the last {limits.heartbeat_max_age_s:.0f} s")
-    if tm.armed:
-        problems.append("the vehicle is already armed: the agent arms it itself (is another GCS flying it?)")
-    if tm.landed_state == MAV_LANDED_STATE_IN_AIR:
-        problems.append("the vehicle reports it is in the air: start from the ground")
-    if tm.system_status in (MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY):
-        problems.append(f"autopilot system status {tm.system_status} (CRITICAL / EMERGENCY)")
-    fresh = tm.pos_ned is not None and now - tm.pos_at <= limits.position_max_age_s
-    if not fresh:
-        problems.append(
-            "no fresh LOCAL_POSITION_NED (streams not set, or no EKF position: check GPS and the EKF)"
-        )
-    elif tm.vel_ned is not None and float(np.linalg.norm(tm.vel_ned)) > limits.max_hover_speed_mps:
-        problems.append(f"the vehicle moves at {float(np.linalg.norm(tm.vel_ned)):.1f} m/s before arming")
-    geo = tm.origin or tm.home
-    if geo is None:
-        problems.append("no GPS_GLOBAL_ORIGIN / HOME_POSITION: the EKF origin is not set (no GPS fix?)")
-    core = AgentCore(scenario, vid)
-    if geo is not None:
-        frame = LocalFrame.from_geodetic(*geo, origin or scenario.origin)
-        d0 = float(np.linalg.norm(frame.origin_enu[:2]))
-        if d0 > limits.max_origin_distance_m:
-            problems.append(
-                f"the vehicle's EKF origin is {d0:.0f} m from the scenario's origin "
-                f"(> {limits.max_origin_distance_m:.0f} m): wrong scenario, origin or GPS"
-            )
-        elif fresh:
-            here = frame.position_to_enu(tm.pos_ned)
-            transit = float(np.linalg.norm(core.runup.ready_point - here))
-            if transit > limits.max_transit_m:
-                problems.append(
-                    f"the ready point is {transit:.0f} m away (> {limits.max_transit_m:.0f} m): "
-                    "move the vehicle to its start"
-                )
-    ts = np.linspace(0.0, scenario.t_f, 201)
-    vmax = max(float(np.linalg.norm(core.vel_path(t))) for t in ts) * max(
-        p for _, p in scenario.coordination.pace
-    )
-    if vmax > limits.max_planned_speed_mps:
-        problems.append(
-            f"the trajectory needs {vmax:.1f} m/s > {limits.max_planned_speed_mps:.1f} m/s allowed "
-            "(raise WPNAV_SPEED / MPC_XY_VEL_MAX and the limit, or replan)"
-        )
-    return problems
+
+def dry_run_plan(
+    scenario: Scenario, vid: int, frame: LocalFrame | None = None, pos_ned: np.ndarray | None = None
+) -> dict:
+    """What vehicle ``vid`` would fly, for the dry run: its ready point and trajectory start (ENU, m),
+    the speed at t = 0 and the run-up before it; with the vehicle's ``frame`` and position also where it
+    is, the ready point in its NED frame and the distance to it (``transit_m``)."""
+    runup = AgentCore(scenario, vid).runup
+
+    def r(v: np.ndarray) -> list[float]:
+        return [round(float(x), 3) for x in v]
+
+    plan: dict = {
+        "ready_point_enu": r(runup.ready_point),
+        "trajectory_start_enu": r(runup.p0),
+        "start_speed_mps": round(float(np.linalg.norm(runup.v0)), 3),
+        "runup_s": round(runup.duration, 3),
+        "t_f": scenario.t_f,
+    }
+    if frame is not None and pos_ned is not None:
+        here = frame.position_to_enu(pos_ned)
+        plan["vehicle_enu"] = r(here)
+        plan["transit_m"] = round(float(np.linalg.norm(runup.ready_point - here)), 2)
+        plan["ready_point_ned"] = r(frame.position_to_ned(runup.ready_point))
+    return plan

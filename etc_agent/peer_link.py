@@ -14,6 +14,8 @@ the mission announcement and the agent's status report.  Shell only: no coordina
 * Mission: the announcement on ``etc/<fleet>/mission`` is taken by a :class:`network.mission.MissionLatch`
   (first valid start wins); on opening, and every 0.5 s while :meth:`wait_mission` waits, the link also
   queries the key, so an agent (re)started after the announcement still gets it.
+  :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start was taken, for the
+  clock offset measurement against the announcement's ``sent``.
 * Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
   latest report, so a monitor started later can ask for it.
 """
@@ -71,6 +73,7 @@ class PeerLink:
         self._entities: list = []  # declared subscribers, queryables, tokens: alive while referenced
         self._tx: zenoh.Publisher | None = None
         self._ready: zenoh.Publisher | None = None
+        self.mission_received_at: float | None = None  # wall time the start announcement was taken
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def __enter__(self) -> PeerLink:
@@ -194,8 +197,10 @@ class PeerLink:
             self._internal_error()
 
     def _offer_mission(self, data: bytes) -> None:
+        received = time.time()
         with self._cv:
-            self.latch.offer(data)
+            if self.latch.offer(data) == "start":
+                self.mission_received_at = received
             self._cv.notify_all()
 
     def _query_mission(self) -> None:

@@ -14,6 +14,7 @@ from etc_agent.agent_core import AgentCore
 from etc_agent.deploy import (
     ClockPart,
     DeployError,
+    SecurityPart,
     clock_offset_problem,
     load_deployment,
     operator_settings,
@@ -22,6 +23,7 @@ from etc_agent.deploy import (
     to_gate_argv,
 )
 from etc_agent.vehicle_link import Telemetry
+from network.auth import FleetSecret, client_auth, write_key_file
 from network.gate_cli import parse_args as gate_args
 from network.geo import LocalFrame
 from network.scenario import load_scenario
@@ -70,7 +72,7 @@ def test_a_vehicle_host_gives_an_etc_agent_command_line_it_accepts(tmp_path):
     assert (args.id, args.mavlink, args.zenoh, args.allow_non_loopback) == (
         3,
         "serial:/dev/ttyACM0:921600",
-        "tcp/10.0.0.1:7447",
+        ["tcp/10.0.0.1:7447"],
         True,
     )
     assert args.scenario == str(PAPER) and args.log == str(tmp_path / "logs")  # relative to the file
@@ -89,26 +91,112 @@ def test_a_ground_host_gives_an_etc_gate_command_line_and_an_operator_session(tm
     assert d.speedup == 2.0 and d.fleet == "paper5"
 
 
-def test_options_without_a_flag_today_are_emitted_only_when_set(tmp_path):
-    key = write(tmp_path, "k" * 32, "sign.key")
-    pw = write(tmp_path, "secret", "pw")
-    extra = (
-        f'[security]\nzenoh_user = "uav3"\nzenoh_password_file = "{pw}"\n'
-        f'mavlink_signing_key_file = "{key}"\n[clock]\nmax_offset_s = 0.02\n[agent]'
+def full_deployment(tmp_path: Path) -> tuple[Path, Path, Path]:
+    """A host with every option set: agent and gate, two routers, clock limit, both keys, dry run."""
+    fleet_key, sign_key = tmp_path / "fleet.key", tmp_path / "uav3.mavkey"
+    write_key_file(fleet_key)
+    write_key_file(sign_key)
+    text = f"""
+format = 1
+[fleet]
+scenario = "{PAPER}"
+name = "paper5"
+speedup = 2.0
+[zenoh]
+mode = "client"
+connect = ["tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447"]
+listen = ["tcp/10.0.0.1:7447"]
+allow_non_loopback = true
+[clock]
+source = "gps"
+max_offset_s = 0.02
+[security]
+fleet_key_file = "fleet.key"
+mavlink_signing_key_file = "{sign_key}"
+[agent]
+id = 3
+mavlink = "tcp:127.0.0.1:5760"
+comm = "periodic:50"
+rate_hz = 40.0
+log_dir = "logs"
+origin = [47.4, 8.5, 488.0]
+dry_run = true
+[gate]
+connect = ["tcp/10.0.0.9:7447"]
+log_dir = "gate"
+status = "gate/status.json"
+"""
+    return write(tmp_path, text), fleet_key, sign_key
+
+
+def test_every_option_round_trips_through_the_etc_agent_and_etc_gate_parsers(tmp_path):
+    path, fleet_key, sign_key = full_deployment(tmp_path)
+    d = load_deployment(path)
+    assert d.security == SecurityPart(fleet_key, sign_key)  # relative paths: from the file's folder
+    argv = to_agent_argv(d)
+    args = build_parser().parse_args(argv)  # an unknown flag would exit (SystemExit)
+    assert args.zenoh == ["tcp/10.0.0.1:7447", "tcp/10.0.0.2:7447"] and args.allow_non_loopback
+    assert (args.id, args.mavlink, args.comm, args.rate, args.speedup) == (
+        3,
+        "tcp:127.0.0.1:5760",
+        "periodic:50",
+        40.0,
+        2.0,
     )
-    peer = 'mode = "peer"\nconnect = ["tcp/10.0.0.2:7447"]\nlisten = ["tcp/10.0.0.3:7447"]'
-    text = VEHICLE.replace("[agent]", extra).replace('connect = ["tcp/10.0.0.1:7447"]', peer)
-    argv = to_agent_argv(load_deployment(write(tmp_path, text + "dry_run = true\n")))
-    tail = argv[argv.index("--zenoh-mode") :]
-    assert tail == [
-        "--zenoh-mode", "peer", "--zenoh-listen", "tcp/10.0.0.3:7447",
-        "--clock-max-offset", "0.02",
-        "--zenoh-user", "uav3", "--zenoh-password-file", str(pw),
-        "--signing-key-file", str(key),
-        "--dry-run",
-    ]  # fmt: skip
+    assert args.fleet_key_file == fleet_key and args.signing_key_file == sign_key and args.dry_run
+    assert (args.clock_max_offset, args.clock_source) == (0.02, "gps")
+    assert args.origin == (47.4, 8.5, 488.0) and args.log == str(tmp_path / "logs")
+    assert not any(a.startswith(("--zenoh-", "--tls")) for a in argv)
+    g = gate_args(to_gate_argv(d))
+    assert g.listen == ["tcp/10.0.0.1:7447"] and g.connect == ["tcp/10.0.0.9:7447"]
+    assert g.fleet_key_file == fleet_key and g.allow_non_loopback
+    s = operator_settings(d)
+    assert s.auth == client_auth(FleetSecret.load(fleet_key))  # the operator logs in with the key
+    other = tmp_path / "other.key"
+    write_key_file(other)
+    assert operator_settings(d, other).auth == client_auth(FleetSecret.load(other))
+    # nothing set: none of the optional flags
     plain = to_agent_argv(load_deployment(write(tmp_path, VEHICLE)))
-    assert not any(a in plain for a in ("--zenoh-mode", "--dry-run", "--zenoh-user", "--clock-max-offset"))
+    for flag in (
+        "--dry-run",
+        "--clock-max-offset",
+        "--clock-source",
+        "--fleet-key-file",
+        "--signing-key-file",
+    ):
+        assert flag not in plain
+    assert "--fleet-key-file" not in to_gate_argv(load_deployment(write(tmp_path, GROUND)))
+    assert operator_settings(load_deployment(write(tmp_path, GROUND))).auth is None
+
+
+def test_security_takes_only_what_exists_and_checks_the_key_files(tmp_path):
+    (tmp_path / "short.key").write_text("abcd")
+    extra = (
+        '[security]\nzenoh_user = "uav3"\ntls_root_ca = "ca.pem"\nfleet_key_file = "short.key"\n'
+        'mavlink_signing_key_file = "nowhere.key"\n[agent]'
+    )
+    with pytest.raises(DeployError) as ei:
+        load_deployment(write(tmp_path, VEHICLE.replace("[agent]", extra)))
+    text = "\n".join(ei.value.problems)
+    allowed = "(allowed: fleet_key_file, mavlink_signing_key_file)"
+    assert f"security.zenoh_user: unknown field {allowed}" in text
+    assert f"security.tls_root_ca: unknown field {allowed}" in text
+    assert "security.fleet_key_file: key file" in text and "64 hex digits" in text
+    assert "security.mavlink_signing_key_file = 'nowhere.key': no such file" in text
+
+
+def test_an_agent_is_always_a_zenoh_client_and_tls_endpoints_are_refused(tmp_path):
+    peer = 'mode = "peer"\nconnect = ["tcp/10.0.0.2:7447"]\nlisten = ["tcp/10.0.0.3:7447"]'
+    text = VEHICLE.replace('connect = ["tcp/10.0.0.1:7447"]', peer)
+    with pytest.raises(DeployError) as ei:
+        load_deployment(write(tmp_path, text))
+    assert ei.value.problems == [
+        "zenoh.mode = 'peer': etc-agent is always a zenoh client of the gate's router (use client)"
+    ]
+    with pytest.raises(DeployError, match=r"zenoh.connect\[0\]: 'tls/10.0.0.1:7447': zenoh TLS"):
+        load_deployment(write(tmp_path, VEHICLE.replace("tcp/10.0.0.1", "tls/10.0.0.1")))
+    gate_peer = GROUND.replace("[zenoh]", '[zenoh]\nmode = "peer"')  # no agent: the mode is not used
+    assert load_deployment(write(tmp_path, gate_peer)).gate is not None
 
 
 def test_every_bad_field_is_named(tmp_path):
@@ -124,7 +212,7 @@ connect = ["tcp/10.0.0.1:7447", "tcp/0.0.0.0:1"]
 [clock]
 source = "sundial"
 [security]
-tls_cert = "missing.pem"
+mavlink_signing_key_file = "missing.key"
 [agent]
 id = "three"
 mavlink = "com3"
@@ -143,8 +231,7 @@ rate_hz = 0
         "zenoh.connect[0]: endpoint 'tcp/10.0.0.1:7447': 10.0.0.1 is not a loopback address",
         "zenoh.connect[1]: endpoint 'tcp/0.0.0.0:1': wildcard address refused",
         "clock.source = 'sundial'",
-        "security.tls_cert = 'missing.pem': no such file",
-        "security: tls_cert and tls_key go together",
+        "security.mavlink_signing_key_file = 'missing.key': no such file",
         "agent.id = 'three'",
         "agent.mavlink: --mavlink 'com3'",
         "agent.comm = 'sometimes'",
@@ -165,8 +252,6 @@ def test_wrong_vehicle_fleet_name_and_missing_tables_are_named(tmp_path):
         load_deployment(write(tmp_path, GROUND.replace('listen = ["tcp/10.0.0.1:7447"]', "")))
     with pytest.raises(DeployError, match="not valid TOML"):
         load_deployment(write(tmp_path, "format = = 1"))
-    with pytest.raises(DeployError, match="tls_root_ca: missing"):
-        load_deployment(write(tmp_path, VEHICLE.replace("tcp/10.0.0.1", "tls/10.0.0.1")))
 
 
 def test_the_clock_offset_rule():
@@ -229,3 +314,44 @@ def test_preflight_checks_the_plan_and_the_vehicle_id():
     assert len(problems) == 1 and "the trajectory needs 7." in problems[0]
     assert "no vehicle 9" in preflight_checks(good_telemetry(), SC, 9, now=1000.0)[0]
     assert preflight_checks(good_telemetry(now=time.monotonic()), SC, 3) == []  # default now: monotonic
+
+
+def test_preflight_report_names_every_check_and_leaves_out_what_cannot_be_checked():
+    from etc_agent.deploy import preflight_report
+
+    report = preflight_report(good_telemetry(), SC, 3, now=1000.0)
+    assert [n for n, _ in report] == [
+        "heartbeat",
+        "disarmed",
+        "on the ground",
+        "system status",
+        "local position",
+        "at rest",
+        "EKF origin",
+        "origin near the scenario's",
+        "ready point in reach",
+        "planned speed",
+    ]
+    assert all(p is None for _, p in report)
+    tm = good_telemetry()
+    tm.pos_ned = None
+    report = dict(preflight_report(tm, SC, 3, now=1000.0))
+    assert "no fresh LOCAL_POSITION_NED" in report["local position"]
+    assert "at rest" not in report and "ready point in reach" not in report
+    assert preflight_report(good_telemetry(), SC, 9, now=1000.0)[0][0] == "vehicle in the scenario"
+
+
+def test_the_dry_run_plan_gives_the_ready_point_and_the_trajectory_start():
+    from etc_agent.deploy import dry_run_plan
+
+    core = AgentCore(SC, 3)
+    plan = dry_run_plan(SC, 3)
+    assert plan["ready_point_enu"] == pytest.approx(core.runup.ready_point, abs=1e-3)
+    assert plan["trajectory_start_enu"] == pytest.approx(core.runup.p0, abs=1e-3)
+    assert plan["runup_s"] > 0 and plan["start_speed_mps"] > 0 and plan["t_f"] == SC.t_f
+    assert "transit_m" not in plan
+    tm = good_telemetry()
+    frame = LocalFrame.from_geodetic(*SC.origin, SC.origin)
+    plan = dry_run_plan(SC, 3, frame, tm.pos_ned)
+    assert plan["transit_m"] == pytest.approx(core.runup.ready_point[2], abs=0.01)  # straight below
+    assert plan["ready_point_ned"][2] == pytest.approx(-core.runup.ready_point[2], abs=1e-3)

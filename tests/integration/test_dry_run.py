@@ -1,0 +1,128 @@
+"""``etc-agent --dry-run`` as real processes, with every security option on: a keyed etc-gate, a bundled
+sitl-vehicle that signs MAVLink, and an agent with the fleet key and the signing key.  The agent connects,
+prints its checks and plan, reports on the keyed router, and exits 0 without ever arming the vehicle."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from network.auth import FleetSecret, client_auth, write_key_file
+from network.fleet_monitor import FleetMonitor
+from network.zenoh_config import ZenohSettings, free_tcp_port
+from tests.integration.conftest_sitl import sitl_process
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml"
+AGENT = [sys.executable, "-m", "etc_agent.agent_cli"]
+pytestmark = pytest.mark.integration
+
+MAV_CMD_DO_SET_MODE, MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_NAV_TAKEOFF = 176, 400, 22
+
+
+@contextlib.contextmanager
+def keyed_gate(tmp_path: Path, key_file: Path):
+    """etc-gate on a free loopback port with ``--fleet-key-file``; yields its endpoint; killed by pid."""
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    cmd = [sys.executable, "-m", "network.gate_cli", "--scenario", str(PAPER), "--listen", ep]
+    cmd += ["--fleet-key-file", str(key_file), "--log", str(tmp_path / "gate")]
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # where the gate writes its usrpwd dictionary
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = proc.stdout.readline()
+        assert line.strip() == f"READY {ep}", (line, proc.stderr.read() if proc.poll() is not None else "")
+        yield ep
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        proc.wait(timeout=10)
+
+
+def tlog_messages(path: Path) -> list:
+    """Every message of a sitl-vehicle tlog (both directions), signatures not checked."""
+    m = mavutil.mavlink_connection(str(path))
+    out = []
+    while (msg := m.recv_match(blocking=False)) is not None:
+        out.append(msg)
+    m.close()
+    return out
+
+
+def run_agent(cmd: list[str]) -> tuple[int, str, str]:
+    """Run etc-agent to its end (killed by pid if it overstays); (exit code, stdout, stderr)."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate(timeout=40)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=10)
+    return proc.returncode, out, err
+
+
+@pytest.mark.timeout(120)
+def test_a_signed_keyed_dry_run_checks_plans_reports_and_never_arms(tmp_path):
+    fleet_key, sign_key = tmp_path / "fleet.key", tmp_path / "vehicle.key"
+    secret = FleetSecret(write_key_file(fleet_key))
+    write_key_file(sign_key)
+    status, tlog = tmp_path / "sitl_status.json", tmp_path / "vehicle_3.tlog"
+    sitl_args = ("--scenario", str(PAPER), "--id", "3", "--ekf-delay", "0", "--speedup", "2")
+    sitl_args += ("--status", str(status), "--tlog", str(tlog), "--signing-key-file", str(sign_key))
+    with keyed_gate(tmp_path, fleet_key) as ep, sitl_process(*sitl_args) as sitl:
+        settings = ZenohSettings("client", connect=(ep,), auth=client_auth(secret))
+        base = [*AGENT, "--scenario", str(PAPER), "--id", "3", "--mavlink", f"tcp:127.0.0.1:{sitl.port}"]
+        base += ["--zenoh", f"tcp/127.0.0.1:{free_tcp_port()}", "--zenoh", ep]  # a dead one first
+        base += ["--fleet-key-file", str(fleet_key), "--signing-key-file", str(sign_key)]
+        base += ["--dry-run", "--log", str(tmp_path), "--speedup", "2"]
+        with FleetMonitor("paper5", settings) as mon:
+            code, out, err = run_agent(base)
+            time.sleep(0.3)
+            report = mon.statuses()[3]
+            # the same vehicle under a scenario origin 11 km away: a failed check, exit 1
+            bad_code, bad_out, _ = run_agent([*base, "--origin", "47.5,8.5,488.0"])
+            time.sleep(0.3)
+            bad_report = mon.statuses()[3]
+        time.sleep(1.2)  # the SITL rewrites its status every wall second
+        st = json.loads(status.read_text())
+        exit_line = sitl.exit_summary()
+    assert code == 0, (out, err)
+    checks = [ln for ln in out.splitlines() if ln.startswith("CHECK ")]
+    assert len(checks) == 10 and all(ln.endswith(": ok") for ln in checks), out
+    assert "CHECK heartbeat: ok" in checks and "CHECK ready point in reach: ok" in checks
+    plan = json.loads(next(ln for ln in out.splitlines() if ln.startswith("PLAN "))[5:])
+    assert {"ready_point_enu", "trajectory_start_enu", "transit_m", "runup_s"} <= set(plan)
+    assert "DRY-RUN PASS" in out.splitlines()
+    # the report reached the operator's session through the keyed router
+    assert report.state == "stopped" and report.detail == "dry run: every check passed"
+    assert bad_code == 1 and "DRY-RUN FAIL (1 of 9 checks failed)" in bad_out, bad_out
+    assert "CHECK origin near the scenario's: FAIL the vehicle's EKF origin is" in bad_out
+    assert bad_report.state == "failed" and "wrong scenario, origin or GPS" in bad_report.detail
+    # the vehicle: never armed, never left its mode, nothing it refused (every message was signed)
+    assert not st["armed"] and st["landed"] and st["counters"].get("rejected_commands", 0) == 0
+    counters = json.loads(exit_line.split("EXIT ", 1)[1].splitlines()[0])["counters"]
+    assert counters.get("signature_rejected", 0) == 0
+    msgs = tlog_messages(tlog)
+    beats = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 3]
+    assert len(beats) > 3 and not any(m.base_mode & 128 for m in beats)
+    assert len({m.custom_mode for m in beats}) == 1  # the mode never changed
+    commands = {m.command for m in msgs if m.get_type() == "COMMAND_LONG"}
+    assert commands and not commands & {
+        MAV_CMD_DO_SET_MODE,
+        MAV_CMD_COMPONENT_ARM_DISARM,
+        MAV_CMD_NAV_TAKEOFF,
+    }
+    assert not [m for m in msgs if m.get_type() in ("SET_MODE", "SET_POSITION_TARGET_LOCAL_NED")]
