@@ -3,7 +3,8 @@
     etc-fleet status --zenoh EP [--allow-non-loopback] (--scenario FILE | --fleet NAME) [--json]
     etc-fleet start  --zenoh EP [--allow-non-loopback] --scenario FILE [--speedup K] [--lead S]
                      [--ready-timeout S] [--wait]
-    (either command: --deploy HOST.toml instead of --zenoh/--scenario/--speedup, see etc_agent/deploy.py)
+    (either command: --deploy HOST.toml instead of --zenoh/--scenario/--speedup, see etc_agent/deploy.py;
+    --fleet-key-file PATH for a keyed router, else the deployment's security.fleet_key_file)
 
 Both connect to the fleet's router as a zenoh client on explicit endpoints and watch it with
 :class:`network.fleet_monitor.FleetMonitor`: liveliness tokens ``etc/<fleet>/alive/<id>`` say which agents
@@ -15,7 +16,8 @@ exit 0 when every agent of the scenario is alive, 1 otherwise.
 ``start`` waits up to ``--ready-timeout`` s for every agent of the scenario to be alive and ``ready``, and
 refuses (exit 1, naming each agent and why) when one is missing, not ready or failed.  Otherwise it
 announces the mission (:class:`network.mission.MissionAnnouncement`) with ``epoch = now + lead``, where the
-lead covers the longest run-up (``wall(runup + 1 s) + 0.3 s`` unless ``--lead`` says more), and prints
+lead covers the longest run-up (``wall(runup + 1 s) + 0.3 s`` unless ``--lead`` says more) and ``sent``
+is the wall time of sending (for the agents' clock offset check), and prints
 ``EPOCH <epoch>``.  It stays connected until the epoch (answering agents that query the announcement), or
 with ``--wait`` until every agent reports arrived, stopped or failed (or is gone): exit 0 if all arrived.
 """
@@ -30,8 +32,11 @@ from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import zenoh
+
 from etc_agent.agent_core import AgentCore
 from etc_agent.deploy import DeployError, load_deployment, operator_settings
+from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
 from network.mission import AgentStatus, MissionAnnouncement
 from network.scenario import Scenario, ScenarioError, load_scenario
@@ -161,7 +166,7 @@ def start(
             out(format_table(rows))
             return 1
         epoch = time.time() + lead
-        m = MissionAnnouncement(sc.fleet, epoch, speedup, sc.t_f)
+        m = MissionAnnouncement(sc.fleet, epoch, speedup, sc.t_f, sent=time.time())
         mon.announce(m)
         when = time.strftime("%H:%M:%S", time.localtime(epoch)) + f".{int(epoch % 1 * 1000):03d}"
         out(f"EPOCH {epoch:.6f}")
@@ -210,6 +215,9 @@ def add_operator_commands(sub: argparse._SubParsersAction) -> None:
         s.add_argument("--zenoh", action="append", default=[], help="router endpoint (repeatable)")
         s.add_argument("--allow-non-loopback", action="store_true", help="allow a router on another host")
         s.add_argument("--scenario", type=Path, help="the fleet's scenario (its agents are expected)")
+        s.add_argument(
+            "--fleet-key-file", type=Path, help="the fleet key (default: the deployment's, if any)"
+        )
     st = sub.choices["status"]
     st.add_argument("--fleet", help="fleet name (when no scenario is given)")
     st.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -232,10 +240,16 @@ def build_parser() -> argparse.ArgumentParser:
 def _resolve(args: argparse.Namespace) -> tuple[ZenohSettings, Scenario | None, float]:
     if args.deploy is not None:
         d = load_deployment(args.deploy)
-        return operator_settings(d), d.scenario, getattr(args, "speedup", None) or d.speedup
+        settings = operator_settings(d, args.fleet_key_file)
+        return settings, d.scenario, getattr(args, "speedup", None) or d.speedup
     if not args.zenoh:
         raise EndpointError("give --zenoh ENDPOINT (the fleet's router) or --deploy FILE")
-    settings = ZenohSettings("client", connect=tuple(args.zenoh), allow_non_loopback=args.allow_non_loopback)
+    settings = ZenohSettings(
+        "client",
+        connect=tuple(args.zenoh),
+        allow_non_loopback=args.allow_non_loopback,
+        auth=client_auth(FleetSecret.load(args.fleet_key_file)),
+    )
     settings.validated()
     sc = load_scenario(args.scenario) if args.scenario is not None else None
     return settings, sc, getattr(args, "speedup", None) or 1.0
@@ -256,12 +270,20 @@ def run_operator(args: argparse.Namespace) -> int:
             )
         if args.cmd == "start":
             return start(settings, sc, speedup, args.lead, args.ready_timeout, args.wait, _print)
+        fleet = sc.fleet if sc is not None else args.fleet
+        ids = sc.ids if sc is not None else ()
+        rows = status(settings, fleet, ids, args.settle)
     except (DeployError, ScenarioError, EndpointError, ValueError) as exc:
         print(f"etc-fleet {args.cmd}: {exc}", file=sys.stderr)
         return 2
-    fleet = sc.fleet if sc is not None else args.fleet
-    ids = sc.ids if sc is not None else ()
-    rows = status(settings, fleet, ids, args.settle)
+    except zenoh.ZError as exc:
+        eps = ", ".join(settings.connect)
+        print(
+            f"etc-fleet {args.cmd}: cannot join the fleet's router at {eps} "
+            f"(is it up? the right fleet key?): {exc}",
+            file=sys.stderr,
+        )
+        return 1
     if args.json:
         print(json.dumps({"fleet": fleet, "agents": [asdict(r) for r in rows]}, indent=1))
     else:

@@ -4,6 +4,7 @@ agents: real PeerLink sessions that report what a real agent would."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import threading
@@ -147,6 +148,7 @@ def test_start_announces_the_epoch_and_follows_the_agents_to_arrival(fleet):
             assert (m.speedup, m.t_f, m.kind) == (speedup, sc.t_f, "start")
             lead = start_lead(sc, speedup, None)
             assert t_call < m.epoch - lead + 0.5 and m.epoch > time.time()
+            assert t_call <= m.sent <= m.epoch - lead + 0.5  # the wall time of sending
             for a in links:
                 a.report("running")
             time.sleep(max(0.0, m.epoch - time.time()) + 0.3)
@@ -185,3 +187,59 @@ def test_main_names_a_bad_endpoint_and_a_missing_scenario(capsys):
     assert "not a loopback address" in capsys.readouterr().err
     assert main(["start", "--zenoh", "tcp/127.0.0.1:7447"]) == 2
     assert "--scenario" in capsys.readouterr().err
+
+
+def test_the_fleet_key_gives_the_operator_the_fleets_credentials(tmp_path, capsys):
+    from etc_agent.operator_cli import _resolve, build_parser
+    from network.auth import FleetSecret, client_auth, write_key_file
+
+    key = tmp_path / "fleet.key"
+    write_key_file(key)
+    args = build_parser().parse_args(
+        ["status", "--zenoh", "tcp/127.0.0.1:7447", "--fleet-key-file", str(key)]
+    )
+    settings, _, _ = _resolve(args)
+    assert settings.auth == client_auth(FleetSecret.load(key))
+    (tmp_path / "bad.key").write_text("00")
+    assert (
+        main(
+            [
+                "status",
+                "--zenoh",
+                "tcp/127.0.0.1:7447",
+                "--fleet",
+                "f",
+                "--fleet-key-file",
+                str(tmp_path / "bad.key"),
+            ]
+        )
+        == 2
+    )
+    assert "bad.key" in capsys.readouterr().err
+
+
+def test_an_operator_without_the_fleet_key_is_refused_by_a_keyed_router_with_a_message(tmp_path, capsys):
+    from network.auth import write_key_file
+
+    port = free_tcp_port()
+    scen = tmp_path / "op_test.toml"
+    scen.write_text(SCENARIO.format(port=port))
+    key = tmp_path / "fleet.key"
+    write_key_file(key)
+    ep = f"tcp/127.0.0.1:{port}"
+    cmd = [sys.executable, "-m", "network.gate_cli", "--scenario", str(scen), "--listen", ep]
+    cmd += ["--fleet-key-file", str(key)]
+    env = {**os.environ, "TMPDIR": str(tmp_path)}  # where the gate writes its usrpwd dictionary
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        assert proc.stdout.readline().startswith("READY")
+        argv = ["status", "--zenoh", ep, "--scenario", str(scen), "--settle", "0.2"]
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert "cannot join the fleet's router" in err and "fleet key" in err
+        assert main([*argv, "--fleet-key-file", str(key)]) == 1  # joined; no agent alive
+        assert "optest" in capsys.readouterr().out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
