@@ -22,6 +22,9 @@ same logs); a gate that dies is started again on the same endpoint (agents, bein
 reconnect; it takes the mission clock from the launcher's FleetMonitor, which answers mission queries).
 Each crash and restart is recorded in ``summary.json`` (``restarts``) and every pid of every life in
 ``run.json``.  A gate's counters of an earlier life are kept in ``gate/status_life<k>.json`` and added up.
+
+Fleet key (``fleet_key_file``, :mod:`network.auth`): given to the gate and every agent as
+``--fleet-key-file``, and the launcher's FleetMonitor session logs in with the same credentials.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from etc_agent.agent_core import AgentCore
 from etc_agent.agent_log import AgentLog, read_records, read_trace
 from etc_agent.inprocess import run_inprocess, sitl_vehicles
 from etc_agent.summary import summarize
+from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, parse_scenario
@@ -80,6 +84,7 @@ class FleetOptions:
     restart_agents: bool = False
     restart_gate: bool = False
     max_restarts: int = 3  # per process
+    fleet_key_file: Path | None = None  # the fleet key: gate, agents and the launcher's own session
 
 
 @dataclass
@@ -144,6 +149,7 @@ class Fleet:
         self.urls: dict[int, str] = {}
         self.restarts: list[dict] = []
         self.mission: MissionAnnouncement | None = None
+        self.secret = FleetSecret.load(opts.fleet_key_file)  # KeyFileError before anything starts
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.opts.speedup
@@ -262,6 +268,7 @@ class Fleet:
                 str(self.out / "gate"),
                 "--status",
                 str(self.out / "gate" / "status.json"),
+                *self.key_args(),
             ],
         )
         self.wait_line(gate, "READY", 30.0)
@@ -325,8 +332,14 @@ class Fleet:
                 argv += ["--origin", ",".join(repr(x) for x in o.origin)]
             if o.refresh > 0:
                 argv += ["--refresh", repr(o.refresh)]
+            argv += self.key_args()
             self.start(f"agent_{v.id}", argv)
         self.write_run_json()
+
+    def key_args(self) -> list[str]:
+        """``--fleet-key-file PATH`` for the gate and the agents, when the fleet has a key."""
+        k = self.opts.fleet_key_file
+        return [] if k is None else ["--fleet-key-file", str(Path(k).resolve())]
 
     def write_run_json(self) -> None:
         info = {
@@ -345,7 +358,7 @@ class Fleet:
     def fly(self) -> float:
         """Wait for every agent to be ready, announce the start, follow the mission; returns its wall time."""
         o, sc = self.opts, self.sc
-        settings = ZenohSettings(mode="client", connect=(self.endpoint,))
+        settings = ZenohSettings(mode="client", connect=(self.endpoint,), auth=client_auth(self.secret))
         with FleetMonitor(sc.fleet, settings) as mon:
             deadline = time.monotonic() + self.wall(o.ready_timeout)
             missing = tuple(sc.ids)
@@ -364,7 +377,7 @@ class Fleet:
                     )
             runup = max(AgentCore(sc, vid).runup.duration for vid in sc.ids)
             epoch = time.time() + self.wall(runup + 1.0) + 0.3
-            m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f)
+            m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f, sent=time.time())
             mon.announce(m)
             self.mission = m
             clock = m.clock()
@@ -379,7 +392,8 @@ class Fleet:
                         c.expected_exit = True
                 self.check_children(clock.now())
                 if self.failures:
-                    mon.announce(replace(m, kind="abort", reason="; ".join(self.failures)[:400]))
+                    reason = "; ".join(self.failures)[:400]
+                    mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))
                     break
                 now = clock.now()
                 if now > t_end + self.wall(10.0) * o.speedup:

@@ -4,6 +4,7 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
               [--vehicles bundled|external --vehicle-urls URL,URL,...] [--origin LAT,LON,ALT]
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
+              [--fleet-key-file PATH]
 etc-fleet report DIR
 etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
 etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
@@ -21,6 +22,7 @@ from etc_agent.agent_cli import _nonneg, _positive, _triple
 from etc_agent.fleet import FleetOptions, run_fleet
 from etc_agent.operator_cli import add_operator_commands, run_operator
 from etc_agent.trigger import parse_comm
+from network.auth import FleetSecret
 from network.scenario import ScenarioError, load_scenario
 
 
@@ -52,6 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--ready-timeout", type=_positive, default=180.0, help="mission s for every agent to report ready"
     )
+    r.add_argument(
+        "--fleet-key-file",
+        type=Path,
+        default=None,
+        help="fleet key: the gate admits and forwards only the fleet's sessions and packets",
+    )
     r.add_argument("--no-figures", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
@@ -72,6 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_scenario(args.scenario)
         parse_comm(args.comm, 0.03)
+        FleetSecret.load(args.fleet_key_file)  # a bad key file: KeyFileError (a ValueError)
     except (ScenarioError, ValueError) as exc:
         print(f"etc-fleet: {exc}", file=sys.stderr)
         return 2
@@ -107,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         restart_agents=args.restart_agents,
         restart_gate=args.restart_gate,
         ready_timeout=args.ready_timeout,
+        fleet_key_file=args.fleet_key_file,
     )
     out, summary = run_fleet(opts)
     keys = (
