@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from etc_agent.bezier import Bezier
+from etc_agent.bezier import Bezier, stacked_derivatives
 from etc_agent.coordinator import Coordinator, CoordinatorConfig, Measurement
 from etc_agent.estimator import EstimatorModel, Pace
 from etc_agent.law import Gains
@@ -88,12 +88,11 @@ class AgentCore:
         self.vid = vid
         self.path = desired_path(scenario, vid)
         self.vel_path = self.path.derivative(1)
-        self.acc_path = self.path.derivative(2)
+        self.jet = stacked_derivatives(self.path, 2)  # [p_d, p_d', p_d''] in one evaluation
         self.coord = Coordinator(
             coordinator_config(scenario, vid, trigger_for(scenario, comm), refresh_s),
             scenario.schedule,
-            self.path,
-            self.vel_path,
+            stacked_derivatives(self.path, 1),
             scenario.ids,
         )
         self.in_candidates = self._in_candidates()
@@ -157,8 +156,9 @@ class AgentCore:
         g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
         if c.arrived:
             return SetpointENU(self.path(self.scenario.t_f), np.zeros(3), np.zeros(3))
-        v = self.vel_path(g)
-        return SetpointENU(self.path(g), v * gd, self.acc_path(g) * gd * gd + v * gdd)
+        j = self.jet(g)
+        v = j[3:6]
+        return SetpointENU(j[0:3], v * gd, j[6:9] * gd * gd + v * gdd)
 
     @property
     def rejected(self) -> int:

@@ -31,6 +31,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from etc_agent.estimator import EstimatorModel
 from etc_agent.law import Gains, alpha, gamma_ddot
 from etc_agent.trigger import Trigger
@@ -38,7 +40,8 @@ from network.packet import Kind, Sample
 from network.schedule import Schedule
 
 Vec3 = Sequence[float]
-PathFn = Callable[[float], Vec3]
+#: gamma -> [p_d(gamma), p_d'(gamma)] as six numbers (etc_agent.bezier.stacked_derivatives(path, 1)).
+PathJet = Callable[[float], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -82,15 +85,13 @@ class StepResult:
 
 
 class Coordinator:
-    """Coordination state of vehicle ``cfg.vid`` following ``pd`` (position) with derivative ``pd_dot``."""
+    """Coordination state of vehicle ``cfg.vid`` following the path whose position and derivative
+    ``pd_jet`` gives (``[p_d(gamma), p_d'(gamma)]``, one evaluation for both)."""
 
-    def __init__(
-        self, cfg: CoordinatorConfig, schedule: Schedule, pd: PathFn, pd_dot: PathFn, ids: Sequence[int]
-    ):
+    def __init__(self, cfg: CoordinatorConfig, schedule: Schedule, pd_jet: PathJet, ids: Sequence[int]):
         self.cfg = cfg
         self.schedule = schedule
-        self.pd = pd
-        self.pd_dot = pd_dot
+        self.pd_jet = pd_jet
         self.t = 0.0
         self.gamma = cfg.gamma0
         self.gamma_dot = cfg.gamma_dot0
@@ -107,7 +108,7 @@ class Coordinator:
         self._fresh = False
         self._offered_window: dict[int, int] = {}
         self._offered_at: dict[int, float] = {}  # when the latest sample was last offered to i
-        self._meas = Measurement(0.0, tuple(pd(cfg.gamma0)), (0.0, 0.0, 0.0))
+        self._meas = Measurement(0.0, tuple(pd_jet(cfg.gamma0)[:3].tolist()), (0.0, 0.0, 0.0))
 
     # -- inputs -----------------------------------------------------------------------------------
     def receive(self, s: Sample) -> bool:
@@ -201,9 +202,9 @@ class Coordinator:
         est = cfg.estimator
         dt = t - m.t
         p, v = m.position, m.velocity
-        ref = self.pd(g)
-        e_pf = (p[0] + v[0] * dt - ref[0], p[1] + v[1] * dt - ref[1], p[2] + v[2] * dt - ref[2])
-        self.alpha = alpha(self.pd_dot(g), e_pf, cfg.gains.eta)
+        r = self.pd_jet(g).tolist()
+        e_pf = (p[0] + v[0] * dt - r[0], p[1] + v[1] * dt - r[1], p[2] + v[2] * dt - r[2])
+        self.alpha = alpha(r[3:6], e_pf, cfg.gains.eta)
         ests = [est.propagate(self.estimates[j], t)[0] for j in nbrs]
         return gamma_ddot(g, gd, est.desired_pace(t, g), ests, self.alpha, cfg.gains)
 

@@ -20,13 +20,14 @@ Origin = tuple[float, float, float]
 def enu_to_ned(v: np.ndarray) -> np.ndarray:
     """Swap a vector (or an (..., 3) array) from ENU to NED: (e, n, u) -> (n, e, -u)."""
     v = np.asarray(v, dtype=float)
+    if v.ndim == 1:  # the common case, a single vector: no stacking
+        return np.array((v[1], v[0], -v[2]))
     return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
 
 
 def ned_to_enu(v: np.ndarray) -> np.ndarray:
     """Swap from NED to ENU: (n, e, d) -> (e, n, -d).  The same permutation as its inverse."""
-    v = np.asarray(v, dtype=float)
-    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+    return enu_to_ned(v)
 
 
 def geodetic_to_enu(lat: float, lon: float, alt: float, origin: Origin) -> np.ndarray:

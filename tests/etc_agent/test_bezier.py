@@ -16,6 +16,7 @@ from etc_agent.bezier import (
     certified_max_norm,
     certified_min_distance,
     certified_min_norm,
+    stacked_derivatives,
 )
 
 coords = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
@@ -230,3 +231,15 @@ def test_scalar_evaluation_agrees_with_the_bernstein_form_and_keeps_end_points_e
     scalar = np.array([c(float(t)) for t in ts])
     np.testing.assert_allclose(scalar, dense, atol=1e-9 * (1 + np.abs(dense).max()))
     assert np.array_equal(c(2.0), c.control_points[0]) and np.array_equal(c(23.1), c.control_points[-1])
+
+
+def test_stacked_derivatives_give_the_curve_and_its_derivatives_in_one_evaluation():
+    rng = np.random.default_rng(5)
+    c = Bezier(rng.normal(size=(11, 3)) * 20.0, 0.0, 21.1)
+    jet = stacked_derivatives(c, 2)
+    assert jet.dim == 9 and jet.degree == c.degree
+    for t in (0.0, 0.37, 10.55, 20.0, 21.1):
+        j = jet(t)
+        np.testing.assert_allclose(j[0:3], c(t), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(j[3:6], c.derivative(1)(t), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(j[6:9], c.derivative(2)(t), rtol=0, atol=1e-9)
