@@ -117,7 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-non-loopback", action="store_true", help="allow a zenoh endpoint on another host")
     p.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ (continuous baseline)")
     p.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
-    p.add_argument("--rate", type=_positive, default=50.0, help="setpoint / control rate in mission Hz")
+    p.add_argument(
+        "--rate", type=_positive, default=50.0, help="loop rate in mission Hz (at least a periodic comm rate)"
+    )
     p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
     p.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
     p.add_argument("--log", default=".", help="directory for agent_<id>.jsonl")
@@ -378,7 +380,9 @@ class Agent:
     def fly(self, veh: VehicleLink, peer: PeerLink, m: MissionAnnouncement) -> None:
         clock = m.clock()
         core, frame, log = self.core, self.frame, self.log
-        period = 1.0 / self.args.rate
+        # A periodic baseline faster than the loop would be capped at the loop rate (one packet per tick).
+        trig = core.coord.cfg.trigger
+        period = 1.0 / max(self.args.rate, getattr(trig, "rate_hz", 0.0))
         t_stop = self.sc.t_f + self.args.margin
         link_lost = False
         reported = "ready"
