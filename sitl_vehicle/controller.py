@@ -73,10 +73,6 @@ class ControllerLimits:
     min_thrust_ratio: float = 0.1  # 1, collective floor as a fraction of the weight
 
 
-def _clamp(x: float, lo: float, hi: float) -> float:
-    return lo if x < lo else (hi if x > hi else x)
-
-
 def _sqrt_gain(d: float, kp: float, accel: float) -> float:
     """Gain of ArduPilot's square-root controller at error ``d``: ``kp`` within ``d_lin = accel / kp^2``,
     else ``sqrt(2 accel (d - d_lin / 2)) / d``: a far target is approached braking at ``accel``."""
@@ -95,7 +91,8 @@ class FlightController:
     """The cascade, its integrators and the target it follows (see the module docstring).
 
     The outer loops (reference, position, velocity, thrust vector, desired attitude) run on every
-    ``outer_divider``-th call, the attitude and rate loops and the mixer on every call.
+    ``outer_divider``-th call, the attitude and rate loops and the mixer on every call.  ``gains`` and
+    ``limits`` may be replaced at any time; the hot path reads them flattened into float tuples.
     """
 
     def __init__(
@@ -106,39 +103,114 @@ class FlightController:
         outer_divider: int = 2,
     ) -> None:
         self.airframe = af = airframe or Airframe()
-        self.gains = g = gains or ControllerGains()
-        self.limits = lim = limits or ControllerLimits()
         if outer_divider < 1:
             raise ValueError(f"outer_divider must be >= 1, got {outer_divider!r}")
         self.outer_divider = int(outer_divider)
-        # Constants of the hot path, flattened once.
+        # Airframe constants of the hot path, flattened once.
         self._mass, self._grav = af.mass, af.gravity
         self._inertia = af.inertia
-        cl, cq = af.drag_linear, af.drag_quadratic
-        k = g.drag_ff / af.mass
-        self._drag = (k * cl[0], k * cq[0], k * cl[1], k * cq[1], k * cl[2], k * cq[2])
-        self._tan_tilt = math.tan(lim.max_tilt)
-        self._yaw_weight = min(1.0, g.att_p_yaw / g.att_p_rp)
-        self._t_idle = af.max_thrust_per_motor * af.thrust_fraction(af.spin_armed)  # N per motor
-        self._t_max = af.max_thrust_per_motor
-        self._d4 = 4.0 * af.arm_offset
-        self._km4 = 4.0 * af.yaw_torque_coeff
-        self._expo = af.thrust_expo
+        self._liftoff = 1.02 * af.mass * af.gravity  # N, collective that leaves the ground
+        t_idle = af.max_thrust_per_motor * af.thrust_fraction(af.spin_armed)  # N per motor
+        t_max = af.max_thrust_per_motor
+        e = af.thrust_expo
+        # Mixer: T_idle, T_max, 4 d, 4 k_m, half the motor range; inverse thrust curve a = 1 - e,
+        # a^2, 4 e / T_max, 1 / (2 e) (unused for a linear curve, e ~ 0).
+        a = 1.0 - e
+        self._km = (
+            t_idle,
+            t_max,
+            4.0 * af.arm_offset,
+            4.0 * af.yaw_torque_coeff,
+            0.5 * (t_max - t_idle),
+            e < 1e-9,
+            a,
+            a * a,
+            4.0 * e / t_max,
+            0.5 / e if e >= 1e-9 else 0.0,
+        )
         self.idle_command = af.spin_armed
+        self._gains = gains or ControllerGains()
+        self._limits = limits or ControllerLimits()
+        self._derive()
         self.saturated_xy = False  # tilt or acceleration limit active (diagnostic)
         self.saturated_mixer = False
         self.set_target(None, None, None, 0.0, None)
         self.reset()
 
+    @property
+    def gains(self) -> ControllerGains:
+        """The loop gains; assigning new ones takes effect at the next :meth:`update`."""
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: ControllerGains) -> None:
+        self._gains = gains
+        self._derive()
+
+    @property
+    def limits(self) -> ControllerLimits:
+        """The kinematic and attitude limits; assigning new ones takes effect at the next :meth:`update`."""
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: ControllerLimits) -> None:
+        self._limits = limits
+        self._derive()
+
+    def _derive(self) -> None:
+        """Flatten the gains and limits into the constant tuples ``_ko`` (outer loops), ``_ki`` (inner)."""
+        g, lim, af = self._gains, self._limits, self.airframe
+        mass, grav = self._mass, self._grav
+        cl, cq = af.drag_linear, af.drag_quadratic
+        k = g.drag_ff / mass
+        self._ko = (
+            g.pos_p_xy,
+            0.5 * lim.max_accel_xy,
+            g.pos_p_z,
+            0.5 * lim.max_accel_z,
+            lim.max_speed_xy,
+            lim.max_speed_up,
+            lim.max_speed_down,
+            k * cl[0],  # drag feed-forward D/m: linear and quadratic per body axis
+            k * cq[0],
+            k * cl[1],
+            k * cq[1],
+            k * cl[2],
+            k * cq[2],
+            g.vel_p_xy,
+            g.vel_p_z,
+            lim.max_accel_xy,
+            lim.max_accel_z,
+            -lim.min_thrust_ratio * mass * grav,  # N, highest (least upward) allowed f_z
+            math.tan(lim.max_tilt),
+            g.vel_i_xy,
+            g.vel_i_z,
+            g.vel_i_limit,
+        )
+        self._ki = (
+            2.0 * g.att_p_rp,
+            min(1.0, g.att_p_yaw / g.att_p_rp),  # yaw weight of the reduced attitude law
+            lim.max_rate_rp,
+            lim.max_rate_yaw,
+            g.rate_p_rp,
+            g.rate_d_rp,
+            g.rate_p_yaw,
+            g.rate_i_rp,
+            g.rate_i_yaw,
+            g.rate_i_limit,
+        )
+        self._lp_dt = -1.0  # the D filter's coefficient is recomputed at the next update
+
     def reset(self) -> None:
         """Zero the integrators and filters (on the ground, at arming); the outer loop runs next call."""
         self.vi_x = self.vi_y = self.vi_z = 0.0
         self.ri_x = self.ri_y = self.ri_z = 0.0
-        self._w_prev: tuple[float, float, float] | None = None
-        self._dw = (0.0, 0.0, 0.0)
+        # Previous body rate and filtered angular acceleration (p, q, r, dp, dq, dr); None = no history.
+        self._rates: tuple[float, float, float, float, float, float] | None = None
         self._count = 0
         self._f = (0.0, 0.0, -self._mass * self._grav)
         self._qd = (1.0, 0.0, 0.0, 0.0)
+        self._dz = (0.0, 0.0, 1.0)  # desired body z axis in NED (third column of R(q_d))
 
     def set_target(
         self,
@@ -158,8 +230,9 @@ class FlightController:
         self.age = 0.0
 
     def _outer(self, b: QuadPhysics, dt: float) -> None:
-        """Reference -> position -> velocity -> thrust vector ``_f`` and desired attitude ``_qd``."""
-        g, lim = self.gains, self.limits
+        """Reference -> position -> velocity -> thrust vector ``_f`` and desired attitude ``_qd``, ``_dz``."""
+        (kp_xy, acc_xy_half, kp_z, acc_z_half, max_sp_xy, max_up, max_down, lx, qx_, ly, qy_, lz, qz_,
+         kv_xy, kv_z, max_acc_xy, max_acc_z, fz_max, tan_tilt, ki_xy, ki_z, il) = self._ko  # fmt: skip
         mass = self._mass
         s = self.age
         self.age = s + dt
@@ -174,51 +247,48 @@ class FlightController:
             px0, py0, pz0 = self.t_pos
             epx = px0 + vx0 * s + ax_r * h - b.px
             epy = py0 + vy0 * s + ay_r * h - b.py
-            k = _sqrt_gain(math.sqrt(epx * epx + epy * epy), g.pos_p_xy, 0.5 * lim.max_accel_xy)
+            k = _sqrt_gain(math.sqrt(epx * epx + epy * epy), kp_xy, acc_xy_half)
             vcx = vx_r + k * epx
             vcy = vy_r + k * epy
             epz = pz0 + vz0 * s + az_r * h - b.pz
-            vcz = vz_r + _sqrt_gain(abs(epz), g.pos_p_z, 0.5 * lim.max_accel_z) * epz
+            vcz = vz_r + _sqrt_gain(abs(epz), kp_z, acc_z_half) * epz
         else:
             vcx, vcy, vcz = vx_r, vy_r, vz_r
         sp = math.sqrt(vcx * vcx + vcy * vcy)
-        if sp > lim.max_speed_xy:
-            k = lim.max_speed_xy / sp
+        if sp > max_sp_xy:
+            k = max_sp_xy / sp
             vcx *= k
             vcy *= k
-        vcz = _clamp(vcz, -lim.max_speed_up, lim.max_speed_down)
+        vcz = -max_up if vcz < -max_up else (max_down if vcz > max_down else vcz)
 
         # Drag feed-forward: the airframe's drag at the commanded velocity (still air, heading yaw_r).
         cy, sy = math.cos(yaw_r), math.sin(yaw_r)
         bx, by = cy * vcx + sy * vcy, cy * vcy - sy * vcx
-        lx, qx_, ly, qy_, lz, qz_ = self._drag
         dbx = (lx + qx_ * abs(bx)) * bx
         dby = (ly + qy_ * abs(by)) * by
         # Velocity PI -> acceleration command, with limits.
         ex, ey, ez = vcx - b.vx, vcy - b.vy, vcz - b.vz
-        kv = g.vel_p_xy
-        acx = ax_r + kv * ex + self.vi_x + cy * dbx - sy * dby
-        acy = ay_r + kv * ey + self.vi_y + sy * dbx + cy * dby
-        acz = az_r + g.vel_p_z * ez + self.vi_z + (lz + qz_ * abs(vcz)) * vcz
+        acx = ax_r + kv_xy * ex + self.vi_x + cy * dbx - sy * dby
+        acy = ay_r + kv_xy * ey + self.vi_y + sy * dbx + cy * dby
+        acz = az_r + kv_z * ez + self.vi_z + (lz + qz_ * abs(vcz)) * vcz
         sat_xy = False
         a_h = math.sqrt(acx * acx + acy * acy)
-        if a_h > lim.max_accel_xy:
-            k = lim.max_accel_xy / a_h
+        if a_h > max_acc_xy:
+            k = max_acc_xy / a_h
             acx *= k
             acy *= k
             sat_xy = True
-        sat_z = abs(acz) > lim.max_accel_z
-        acz = _clamp(acz, -lim.max_accel_z, lim.max_accel_z)
+        sat_z = abs(acz) > max_acc_z
+        acz = -max_acc_z if acz < -max_acc_z else (max_acc_z if acz > max_acc_z else acz)
 
         # Thrust vector (NED force the rotors must give), vertical first, tilt-limited.
         fx, fy = mass * acx, mass * acy
         fz = mass * (acz - self._grav)
-        fz_max = -lim.min_thrust_ratio * mass * self._grav
         if fz > fz_max:
             fz = fz_max
             sat_z = True
         f_h = math.sqrt(fx * fx + fy * fy)
-        f_h_max = -fz * self._tan_tilt
+        f_h_max = -fz * tan_tilt
         if f_h > f_h_max:
             k = f_h_max / f_h
             fx *= k
@@ -228,13 +298,15 @@ class FlightController:
         self._f = (fx, fy, fz)
 
         # Velocity integrators: integrate unless the output is saturated (conditional anti-windup).
-        il = g.vel_i_limit
         if not sat_xy:
-            ki = g.vel_i_xy * dt
-            self.vi_x = _clamp(self.vi_x + ki * ex, -il, il)
-            self.vi_y = _clamp(self.vi_y + ki * ey, -il, il)
+            ki = ki_xy * dt
+            i = self.vi_x + ki * ex
+            self.vi_x = -il if i < -il else (il if i > il else i)
+            i = self.vi_y + ki * ey
+            self.vi_y = -il if i < -il else (il if i > il else i)
         if not sat_z:
-            self.vi_z = _clamp(self.vi_z + g.vel_i_z * ez * dt, -il, il)
+            i = self.vi_z + ki_z * ez * dt
+            self.vi_z = -il if i < -il else (il if i > il else i)
 
         # Desired attitude: body z along -f, heading yaw_r; y_d = z_d x (cos, sin, 0), x_d = y_d x z_d.
         fn = math.sqrt(fx * fx + fy * fy + fz * fz)
@@ -244,20 +316,24 @@ class FlightController:
         yx, yy, yz = yx * n, yy * n, yz * n
         xx, xy, xz = yy * dzz - yz * dzy, yz * dzx - yx * dzz, yx * dzy - yy * dzx
         self._qd = _quat_from_columns(xx, xy, xz, yx, yy, yz, dzx, dzy, dzz)
+        self._dz = (dzx, dzy, dzz)
 
     def update(self, b: QuadPhysics, dt: float) -> tuple[float, float, float, float]:
         """Motor commands (0..1) for the body ``b`` now; advances the reference and integrators by ``dt``."""
-        if self._count == 0:
+        count = self._count
+        if count == 0:
             self._outer(b, dt * self.outer_divider)
-        self._count += 1
-        if self._count == self.outer_divider:
-            self._count = 0
+        count += 1
+        self._count = 0 if count == self.outer_divider else count
         fx, fy, fz = self._f
-        if b.landed and -fz <= 1.02 * self._mass * self._grav:
+        if b.landed and -fz <= self._liftoff:
             self.reset()
             c = self.idle_command
             return c, c, c, c
-        g, lim = self.gains, self.limits
+        k_att, yaw_weight, mr, my, kr, kd, kr_yaw, ki_rp, ki_yaw, rl = self._ki
+        if dt != self._lp_dt:
+            self._lp_dt = dt
+            self._lp = 1.0 - math.exp(-2.0 * math.pi * self._gains.rate_d_cutoff_hz * dt), 1.0 / dt
 
         qw, qx, qy, qz = b.qw, b.qx, b.qy, b.qz
         # Current body z axis in NED (third column of R(q)); collective = f projected on body -z.
@@ -266,13 +342,12 @@ class FlightController:
         zz = 1.0 - 2.0 * (qx * qx + qy * qy)
         collective = -(fx * zx + fy * zy + fz * zz)
         dw, dx, dy, dz_ = self._qd
-        dzx = 2.0 * (dx * dz_ + dw * dy)
-        dzy = 2.0 * (dy * dz_ - dw * dx)
-        dzz = 1.0 - 2.0 * (dx * dx + dy * dy)
+        dzx, dzy, dzz = self._dz
 
         # Reduced attitude: shortest rotation taking the current body z to the desired one (world frame).
         cdot = zx * dzx + zy * dzy + zz * dzz
-        rw = math.sqrt(max(0.0, 0.5 * (1.0 + cdot)))
+        rw = 0.5 * (1.0 + cdot)
+        rw = math.sqrt(rw) if rw > 0.0 else 0.0
         if rw > 1e-3:
             k = 0.5 / rw
             rx, ry, rz = (zy * dzz - zz * dzy) * k, (zz * dzx - zx * dzz) * k, (zx * dzy - zy * dzx) * k
@@ -286,7 +361,7 @@ class FlightController:
             mz = tw * dz_ - tx * dy + ty * dx - tz * dw
             if mw < 0.0:
                 mw, mz = -mw, -mz
-            ang = math.atan2(mz, mw) * self._yaw_weight  # half of the weighted heading error
+            ang = math.atan2(mz, mw) * yaw_weight  # half of the weighted heading error
             ow, oz = math.cos(ang), math.sin(ang)
             dw, dx, dy, dz_ = tw * ow - tz * oz, tx * ow + ty * oz, ty * ow - tx * oz, tz * ow + tw * oz
         # q_e = q^-1 (x) q_d  ->  rate command 2 Krp vec(q_e) (canonical sign).
@@ -294,54 +369,56 @@ class FlightController:
         ex_ = qw * dx - qx * dw - qy * dz_ + qz * dy
         ey_ = qw * dy + qx * dz_ - qy * dw - qz * dx
         ez_ = qw * dz_ - qx * dy + qy * dx - qz * dw
-        k = 2.0 * g.att_p_rp if ew >= 0.0 else -2.0 * g.att_p_rp
+        k = k_att if ew >= 0.0 else -k_att
         # Yaw-rate feed-forward: the world z rate in the body frame, R^T (0, 0, r) = r * (third row of R).
         yr = self.t_yaw_rate
-        mr, my = lim.max_rate_rp, lim.max_rate_yaw
-        wcx = _clamp(k * ex_ + yr * 2.0 * (qx * qz - qw * qy), -mr, mr)
-        wcy = _clamp(k * ey_ + yr * 2.0 * (qy * qz + qw * qx), -mr, mr)
-        wcz = _clamp(k * ez_ + yr * zz, -my, my)
+        wcx = k * ex_ + yr * 2.0 * (qx * qz - qw * qy)
+        wcy = k * ey_ + yr * 2.0 * (qy * qz + qw * qx)
+        wcz = k * ez_ + yr * zz
+        wcx = -mr if wcx < -mr else (mr if wcx > mr else wcx)
+        wcy = -mr if wcy < -mr else (mr if wcy > mr else wcy)
+        wcz = -my if wcz < -my else (my if wcz > my else wcz)
 
         # Body-rate PID, D on the low-passed measured angular acceleration.
         p, q, r = b.p, b.q, b.r
-        wp = self._w_prev or (p, q, r)
-        a_lp = 1.0 - math.exp(-2.0 * math.pi * g.rate_d_cutoff_hz * dt)
-        d0, d1, d2 = self._dw
-        inv_dt = 1.0 / dt
-        d0 += a_lp * ((p - wp[0]) * inv_dt - d0)
-        d1 += a_lp * ((q - wp[1]) * inv_dt - d1)
-        d2 += a_lp * ((r - wp[2]) * inv_dt - d2)
-        self._dw = (d0, d1, d2)
-        self._w_prev = (p, q, r)
+        a_lp, inv_dt = self._lp
+        rates = self._rates
+        if rates is None:  # no history (after a reset): no angular acceleration yet
+            d0 = d1 = d2 = 0.0
+        else:
+            p0, q0, r0, d0, d1, d2 = rates
+            d0 += a_lp * ((p - p0) * inv_dt - d0)
+            d1 += a_lp * ((q - q0) * inv_dt - d1)
+            d2 += a_lp * ((r - r0) * inv_dt - d2)
+        self._rates = (p, q, r, d0, d1, d2)
         erp, erq, err = wcx - p, wcy - q, wcz - r
-        kr, kd = g.rate_p_rp, g.rate_d_rp
         ix, iy, iz = self._inertia
         tau_x = ix * (kr * erp + self.ri_x - kd * d0) + (iz - iy) * q * r
         tau_y = iy * (kr * erq + self.ri_y - kd * d1) + (ix - iz) * r * p
-        tau_z = iz * (g.rate_p_yaw * err + self.ri_z) + (iy - ix) * p * q
+        tau_z = iz * (kr_yaw * err + self.ri_z) + (iy - ix) * p * q
 
         c1, c2, c3, c4, sat = self._mix(collective if collective > 0.0 else 0.0, tau_x, tau_y, tau_z)
         self.saturated_mixer = sat
         if not sat:
-            rl = g.rate_i_limit
-            self.ri_x = _clamp(self.ri_x + g.rate_i_rp * erp * dt, -rl, rl)
-            self.ri_y = _clamp(self.ri_y + g.rate_i_rp * erq * dt, -rl, rl)
-            self.ri_z = _clamp(self.ri_z + g.rate_i_yaw * err * dt, -rl, rl)
+            i = self.ri_x + ki_rp * erp * dt
+            self.ri_x = -rl if i < -rl else (rl if i > rl else i)
+            i = self.ri_y + ki_rp * erq * dt
+            self.ri_y = -rl if i < -rl else (rl if i > rl else i)
+            i = self.ri_z + ki_yaw * err * dt
+            self.ri_z = -rl if i < -rl else (rl if i > rl else i)
         return c1, c2, c3, c4
 
     def _mix(
         self, collective: float, tau_x: float, tau_y: float, tau_z: float
     ) -> tuple[float, float, float, float, bool]:
         """X-quad mixer with roll/pitch priority; returns the four commands and whether it saturated."""
-        t_lo, t_hi = self._t_idle, self._t_max
+        t_lo, t_hi, d4, km4, span, linear, a, a2, k4, k2 = self._km
         # Roll/pitch share of each motor (motor 2 = -motor 1, motor 4 = -motor 3, see airframe.py).
-        d4 = self._d4
         r1 = (tau_y - tau_x) / d4
         r3 = (tau_x + tau_y) / d4
         sat = False
         a1, a3 = abs(r1), abs(r3)
         rmax = a1 if a1 > a3 else a3
-        span = 0.5 * (t_hi - t_lo)
         if rmax > span:
             k = span / rmax
             r1 *= k
@@ -357,15 +434,19 @@ class FlightController:
         elif base > hi:
             base, sat = hi, True
         # Yaw: motors 1, 2 get +y, motors 3, 4 get -y; take the largest share that fits.
-        y = tau_z / self._km4
+        y = tau_z / km4
         up, down = t_hi - base, base - t_lo  # room above and below the collective
-        room = min(up - a1, down - a3) if y > 0.0 else min(down - a1, up - a3)
+        if y > 0.0:
+            room, other = up - a1, down - a3
+        else:
+            room, other = down - a1, up - a3
+        if other < room:
+            room = other
         if abs(y) > room:
             y = math.copysign(room if room > 0.0 else 0.0, y)
             sat = True
         # Inverse thrust curve per motor: c = (sqrt(a^2 + 4 e f) - a) / (2 e), a = 1 - e, f = T / T_max.
-        e = self._expo
-        if e < 1e-9:
+        if linear:
             return (
                 (base + r1 + y) / t_hi,
                 (base - r1 + y) / t_hi,
@@ -373,8 +454,6 @@ class FlightController:
                 (base - r3 - y) / t_hi,
                 sat,
             )
-        a = 1.0 - e
-        a2, k4, k2 = a * a, 4.0 * e / t_hi, 0.5 / e
         sq = math.sqrt
         return (
             (sq(a2 + k4 * (base + r1 + y)) - a) * k2,
