@@ -5,7 +5,7 @@ messages and data lost.
 
 * a lossy, delayed gate (20% loss, 50 ms delay; seeds 1-4, means), plain ETC against the robust mode
   (``--refresh 0.25``) and the 100 Hz baseline, in process (``etc_agent.fault_sim``);
-* vehicle 3 cut off (no edge in or out) for 3 s from t = 5 s, in process;
+* vehicle 3 cut off (no edge in or out) for 3 s from t = 5 s while a headwind holds it back, in process;
 * as real processes at speedup 2 (tests/integration/fleet_procs.py, the fault tests' own harness):
   agent 3 and then the gate killed with SIGKILL at t = 6 s and 12 s under ``--restart-agents
   --restart-gate --refresh 0.5``; the launcher interrupted with SIGINT (Ctrl-C) at t = 4 s.
@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.common import machine_note, table  # noqa: E402
 from bench.faults import lossy_means  # noqa: E402
 from etc_agent.agent_log import read_records  # noqa: E402
-from etc_agent.fault_sim import run_measured, with_partition  # noqa: E402
+from etc_agent.fault_sim import calm, held_back_run, with_partition  # noqa: E402
 from network.scenario import load_scenario  # noqa: E402
 from tests.integration.fleet_procs import PAPER, fly_interrupted, fly_with_crashes, ticks  # noqa: E402
 
@@ -62,18 +62,17 @@ def lossy_rows() -> list[list]:
 
 
 def partition_row() -> list:
-    sc = load_scenario(PAPER)
-    base = run_measured(sc)
-    run = run_measured(with_partition(sc, 3, 5.0, 8.0))
-    t = np.array(run.traces[0].t)
-    g = np.array([tr.gamma for tr in run.traces])
-    spread = g.max(axis=0) - g.min(axis=0)
-    during = float(spread[(t >= 5.0) & (t < 8.0)].max())
-    after = float(spread[t >= 14.0].max())
+    still = calm(load_scenario(PAPER))
+    _, t, connected = held_back_run(still, 3)
+    run, t, spread = held_back_run(with_partition(still, 3, 5.0, 8.0), 3)
+
+    def peak(x: np.ndarray, a: float, b: float) -> float:
+        return float(x[(t >= a) & (t < b)].max())
+
     return [
-        "vehicle 3 cut off for 3 s (t = 5-8 s)",
-        f"gamma spread {during:.3f} while cut, {after:.3f} after t = 14 s; owed sample sent on the first "
-        f"active edge (connected fleet: {base.summary['arrival_spread_s'] * 1e3:.1f} ms spread)",
+        "vehicle 3 cut off (no edge) for t = 5-8 s while held 2 m back",
+        f"peak gamma spread {peak(spread, 5.0, 8.5):.3f} (connected: {peak(connected, 5.0, 8.5):.3f}); "
+        f"its owed sample goes out on the first active edge; {peak(spread, 14.0, 20.0):.3f} after t = 14 s",
         ms(run.summary["arrival_spread_s"]),
         str(run.summary["deliveries"]),
         "none",

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from etc_agent.agent_core import AgentCore
-from etc_agent.inprocess import FleetRun, prescribed_vehicles, run_inprocess
+from etc_agent.inprocess import FleetRun, PrescribedErrorVehicle, prescribed_vehicles, run_inprocess
 from network.scenario import Scenario
 from network.schedule import Digraph, TimedSchedule
 
@@ -92,3 +92,40 @@ def run_measured(sc: Scenario, comm: str = "etc", refresh_s: float = 0.0, vehicl
     run = run_inprocess(sc, vehicles or prescribed_vehicles(sc), comm, agents=agents, on_tick=meter, **kw)
     run.meter = meter  # type: ignore[attr-defined]
     return run
+
+
+# -- a vehicle held back while it is cut off ---------------------------------------------------------
+@dataclass
+class Headwind(PrescribedErrorVehicle):
+    """A path follower pushed back along -y (against the flight) by up to ``lag`` metres, ramping up over
+    1 s, while ``t0 <= t < t1``."""
+
+    t0: float = 5.0
+    t1: float = 8.0
+    lag: float = 2.0
+
+    def error(self):
+        e, de = super().error()
+        if self.t0 <= self.t < self.t1:
+            e = e + np.array([0.0, -self.lag * min(1.0, self.t - self.t0), 0.0])
+        return e, de
+
+
+def calm(sc: Scenario) -> Scenario:
+    """The scenario with every initial offset zero (so that only the injected fault moves gamma apart)."""
+    return dataclasses.replace(
+        sc, vehicles=tuple(dataclasses.replace(v, initial_offset=np.zeros(3)) for v in sc.vehicles)
+    )
+
+
+def held_back_run(
+    sc: Scenario, vid: int, t0: float = 5.0, t1: float = 8.0
+) -> tuple[FleetRun, np.ndarray, np.ndarray]:
+    """Fly ``sc`` in process with vehicle ``vid`` held back (:class:`Headwind`) during ``[t0, t1)``;
+    returns (run, tick times, gamma spread max_i gamma_i - min_i gamma_i at those times)."""
+    vehicles = prescribed_vehicles(sc)
+    vehicles[vid] = Headwind(np.zeros(3), t0=t0, t1=t1)
+    run = run_inprocess(sc, vehicles)
+    t = np.array(run.traces[0].t)
+    g = np.array([tr.gamma for tr in run.traces])
+    return run, t, g.max(axis=0) - g.min(axis=0)

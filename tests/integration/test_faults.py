@@ -6,7 +6,6 @@ launcher, agents, gate and bundled SITL vehicles over loopback at speedup 2."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import socket
 import time
@@ -16,8 +15,7 @@ import numpy as np
 import pytest
 
 from etc_agent.agent_log import read_records
-from etc_agent.fault_sim import run_measured, with_network, with_partition
-from etc_agent.inprocess import PrescribedErrorVehicle, prescribed_vehicles, run_inprocess
+from etc_agent.fault_sim import calm, held_back_run, run_measured, with_network, with_partition
 from network.scenario import load_scenario
 from tests.integration.conftest_sitl import sitl_process
 from tests.integration.fleet_procs import (
@@ -73,41 +71,13 @@ def test_refresh_improves_the_arrival_and_costs_a_fraction_of_the_periodic_basel
 
 
 # -- partitions --------------------------------------------------------------------------------------
-@dataclasses.dataclass
-class Headwind(PrescribedErrorVehicle):
-    """A path follower pushed back along +y by up to ``lag`` metres while ``t0 <= t < t1``."""
-
-    t0: float = 5.0
-    t1: float = 8.0
-    lag: float = 2.0
-
-    def error(self):
-        e, de = super().error()
-        if self.t0 <= self.t < self.t1:
-            e = e + np.array([0.0, -self.lag * min(1.0, self.t - self.t0), 0.0])
-        return e, de
-
-
-def _spread_run(sc):
-    vehicles = prescribed_vehicles(sc)
-    vehicles[3] = Headwind(np.zeros(3))
-    run = run_inprocess(sc, vehicles)
-    t = np.array(run.traces[0].t)
-    g = np.array([tr.gamma for tr in run.traces])
-    return run, t, g.max(axis=0) - g.min(axis=0)
-
-
 def test_a_vehicle_cut_off_for_three_seconds_recoordinates_when_it_is_back():
     """Vehicle 3 has no edge during [5, 8) s while a headwind holds it back: nobody hears of it, so the
     spread grows more than in the connected fleet; once back, its owed sample goes out at the first
     active edge and the fleet closes the gap."""
-    sc0 = load_scenario(PAPER)
-    calm = dataclasses.replace(
-        sc0, vehicles=tuple(dataclasses.replace(v, initial_offset=np.zeros(3)) for v in sc0.vehicles)
-    )
-    cut = with_partition(calm, 3, 5.0, 8.0)
-    _, t, connected = _spread_run(calm)
-    run, t, spread = _spread_run(cut)
+    still = calm(load_scenario(PAPER))
+    _, t, connected = held_back_run(still, 3)
+    run, t, spread = held_back_run(with_partition(still, 3, 5.0, 8.0), 3)
 
     def peak(x, a, b):
         return float(x[(t >= a) & (t < b)].max())
