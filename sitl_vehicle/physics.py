@@ -117,7 +117,9 @@ class QuadPhysics:
         af = self.airframe
         e = af.thrust_expo
         tm = af.max_thrust_per_motor
-        # Constants of the hot path: T_max (1 - e), T_max e, d, k_m, drag, 1/m, g, inertia.
+        ix, iy, iz = af.inertia
+        # Constants of the hot path: T_max (1 - e), T_max e, d, k_m, drag, 1/m, g, inertia and the
+        # gyroscopic coefficients Iz - Iy, Ix - Iz, Iy - Ix.
         self._k = (
             tm * (1.0 - e),
             tm * e,
@@ -127,7 +129,12 @@ class QuadPhysics:
             *af.drag_quadratic,
             1.0 / af.mass,
             af.gravity,
-            *af.inertia,
+            ix,
+            iy,
+            iz,
+            iz - iy,
+            ix - iz,
+            iy - ix,
         )
         self.set_state()
 
@@ -186,12 +193,12 @@ class QuadPhysics:
             self._dt = dt
             self._lag = math.exp(-dt / self.airframe.motor_time_constant)
         lag = self._lag
-        tl, te, d, km, clx, cly, clz, cqx, cqy, cqz, inv_m, grav, ix, iy, iz = self._k
-        # Motors: exact first-order response to the held command (NaN or out-of-range commands clamp).
-        c1 = min(1.0, max(0.0, c1))
-        c2 = min(1.0, max(0.0, c2))
-        c3 = min(1.0, max(0.0, c3))
-        c4 = min(1.0, max(0.0, c4))
+        tl, te, d, km, clx, cly, clz, cqx, cqy, cqz, inv_m, grav, ix, iy, iz, gx, gy, gz = self._k
+        # Motors: exact first-order response to the held command (out-of-range commands clamp, NaN to 0).
+        c1 = 1.0 if c1 >= 1.0 else (c1 if c1 > 0.0 else 0.0)
+        c2 = 1.0 if c2 >= 1.0 else (c2 if c2 > 0.0 else 0.0)
+        c3 = 1.0 if c3 >= 1.0 else (c3 if c3 > 0.0 else 0.0)
+        c4 = 1.0 if c4 >= 1.0 else (c4 if c4 > 0.0 else 0.0)
         m1 = self.m1 = c1 + (self.m1 - c1) * lag
         m2 = self.m2 = c2 + (self.m2 - c2) * lag
         m3 = self.m3 = c3 + (self.m3 - c3) * lag
@@ -258,9 +265,9 @@ class QuadPhysics:
         self.ax, self.ay, self.az = ax, ay, az
 
         p, q, r = self.p, self.q, self.r
-        p += dt * (tau_x - (iz - iy) * q * r) / ix
-        q += dt * (tau_y - (ix - iz) * r * p) / iy
-        r += dt * (tau_z - (iy - ix) * p * q) / iz
+        p += dt * (tau_x - gx * q * r) / ix
+        q += dt * (tau_y - gy * r * p) / iy
+        r += dt * (tau_z - gz * p * q) / iz
         self.p, self.q, self.r = p, q, r
 
         # q <- q (x) exp(w dt / 2): exact rotation by the body rate held over the step.
