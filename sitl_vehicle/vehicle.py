@@ -47,7 +47,8 @@ def _vec3(name: str, v: np.ndarray | None) -> tuple[float, float, float] | None:
     if v is None:
         return None
     try:
-        x, y, z = (float(c) for c in v)
+        x, y, z = v
+        x, y, z = float(x), float(y), float(z)
     except (TypeError, ValueError):
         raise ValueError(f"setpoint {name} must be 3 finite numbers, got {v!r}") from None
     if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
@@ -104,16 +105,16 @@ class Vehicle:
         phys, ctrl, wind = self.physics, self.controller, self.wind
         follow = self.motors_armed and self.setpoint is not None
         idle = self.airframe.spin_armed if self.motors_armed else 0.0
+        offset = self.wind_time_offset
         wn = we = wd = 0.0
-        while self._ticks < target:
+        c1 = c2 = c3 = c4 = idle
+        for tick in range(self._ticks, target):
             if wind is not None:
-                wn, we, wd = wind.sample(self._ticks * h + self.wind_time_offset, -phys.pz)
+                wn, we, wd = wind.sample(tick * h + offset, -phys.pz)
             if follow:
                 c1, c2, c3, c4 = ctrl.update(phys, h)
-            else:
-                c1 = c2 = c3 = c4 = idle
             phys.step(c1, c2, c3, c4, wn, we, wd, h)
-            self._ticks += 1
+        self._ticks = max(self._ticks, target)
 
     def set_motors_armed(self, armed: bool) -> None:
         """Armed: motors spin (idle until thrust is needed); disarmed: motors off (a flying vehicle falls)."""

@@ -109,9 +109,11 @@ class DrydenTurbulence:
             return self._rows[0]
         k = t / _GRID_DT
         i = int(k)
-        self._extend(i + 2)
+        rows = self._rows
+        if i + 2 > len(rows):
+            self._extend(i + 2)
         f = k - i
-        a, b = self._rows[i], self._rows[i + 1]
+        a, b = rows[i], rows[i + 1]
         return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
 
     def sample(self, t: float, altitude: float) -> tuple[float, float, float]:
