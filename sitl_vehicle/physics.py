@@ -213,15 +213,14 @@ class QuadPhysics:
         tau_z = km * (t1 + t2 - t3 - t4)
 
         qw, qx, qy, qz = self.qw, self.qx, self.qy, self.qz
-        r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
-        r01 = 2.0 * (qx * qy - qw * qz)
-        r02 = 2.0 * (qx * qz + qw * qy)
-        r10 = 2.0 * (qx * qy + qw * qz)
-        r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
-        r12 = 2.0 * (qy * qz - qw * qx)
-        r20 = 2.0 * (qx * qz - qw * qy)
-        r21 = 2.0 * (qy * qz + qw * qx)
-        r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        # R(q) from the doubled products (bit-identical to 2 (a b +- c d): doubling is exact).
+        x2, y2, z2 = qx + qx, qy + qy, qz + qz
+        xx, xy, xz = qx * x2, qx * y2, qx * z2
+        yy, yz, zz = qy * y2, qy * z2, qz * z2
+        wx, wy, wz = qw * x2, qw * y2, qw * z2
+        r00, r01, r02 = 1.0 - (yy + zz), xy - wz, xz + wy
+        r10, r11, r12 = xy + wz, 1.0 - (xx + zz), yz - wx
+        r20, r21, r22 = xz - wy, yz + wx, 1.0 - (xx + yy)
 
         vx, vy, vz = self.vx, self.vy, self.vz
         ux, uy, uz = vx - wn, vy - we, vz - wd
