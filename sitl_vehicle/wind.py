@@ -39,7 +39,8 @@ def _enu_to_ned3(v: Sequence[float]) -> tuple[float, float, float]:
 
 def _low_altitude_factor(altitude_m: float) -> float:
     """``0.177 + 0.000823 h_ft`` of MIL-F-8785C for an altitude clamped to 3..300 m."""
-    h_ft = min(300.0, max(3.0, altitude_m)) / 0.3048
+    h = 300.0 if altitude_m >= 300.0 else (altitude_m if altitude_m > 3.0 else 3.0)  # NaN -> 3 m
+    h_ft = h / 0.3048
     return 0.177 + 0.000823 * h_ft
 
 
