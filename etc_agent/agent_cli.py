@@ -476,34 +476,20 @@ def main(argv: list[str] | None = None) -> int:
     ended = False
     state, detail, code = "stopped", "", 0
     try:
-        with (
-            _join(
-                PeerLink(sc.fleet, args.id, settings, agent.core.filter, packet_key=packet_key(secret))
-            ) as peer,
-            VehicleLink(args.mavlink, signing_key=signing_key) as veh,
-        ):
-            peer.report("starting")
-            if args.dry_run:
-                problems = agent.dry_run(veh)
-                state = "failed" if problems else "stopped"
-                detail = "dry run: " + ("; ".join(problems) if problems else "every check passed")
-                code = 1 if problems else 0
-                agent.end(peer, state, detail)
-                ended = True
-                time.sleep(0.2)  # let the report leave before the session closes
-                return code
-            if args.rejoin:
-                agent.reconnect(veh)
-                m = agent.resume(veh, peer)
-            else:
-                agent.preflight(veh)
-                m = agent.wait_start(veh, peer)
-            peer.report("running")
-            agent.fly(veh, peer, m)
-            state = "arrived" if agent.core.coord.arrived else "stopped"
-            agent.end(peer, state)
+        with _join(
+            PeerLink(sc.fleet, args.id, settings, agent.core.filter, packet_key=packet_key(secret))
+        ) as peer:
+            try:
+                peer.report("starting")
+                with VehicleLink(args.mavlink, signing_key=signing_key) as veh:
+                    state, detail, code = _run(agent, args, veh, peer)
+            except (AgentError, LinkError) as exc:  # reported while the session is still open
+                state, detail, code = "failed", str(exc), 1
+                agent.info(f"failed: {exc}")
             ended = True
-    except (AgentError, LinkError) as exc:
+            agent.end(peer, state, detail)
+            time.sleep(0.2)  # let the report leave before the session closes
+    except (AgentError, LinkError) as exc:  # no session: the log has it
         state, detail, code = "failed", str(exc), 1
         agent.info(f"failed: {exc}")
     except (KeyboardInterrupt, SystemExit) as exc:
@@ -515,6 +501,23 @@ def main(argv: list[str] | None = None) -> int:
             agent.end(None, state, detail)
         agent.log.close()
     return code
+
+
+def _run(agent: Agent, args: argparse.Namespace, veh: VehicleLink, peer: PeerLink) -> tuple[str, str, int]:
+    """The agent's flight (or dry run) on open links: (final state, detail, exit code)."""
+    if args.dry_run:
+        problems = agent.dry_run(veh)
+        detail = "dry run: " + ("; ".join(problems) if problems else "every check passed")
+        return ("failed", detail, 1) if problems else ("stopped", detail, 0)
+    if args.rejoin:
+        agent.reconnect(veh)
+        m = agent.resume(veh, peer)
+    else:
+        agent.preflight(veh)
+        m = agent.wait_start(veh, peer)
+    peer.report("running")
+    agent.fly(veh, peer, m)
+    return ("arrived" if agent.core.coord.arrived else "stopped"), "", 0
 
 
 @contextlib.contextmanager

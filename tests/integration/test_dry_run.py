@@ -126,3 +126,22 @@ def test_a_signed_keyed_dry_run_checks_plans_reports_and_never_arms(tmp_path):
         MAV_CMD_NAV_TAKEOFF,
     }
     assert not [m for m in msgs if m.get_type() in ("SET_MODE", "SET_POSITION_TARGET_LOCAL_NED")]
+
+
+def test_an_agent_whose_flight_fails_reports_failed_with_the_reason_before_it_exits(tmp_path):
+    """Not a dry run: the vehicle's port refuses the connection, so the flight fails at once; the
+    operator's session still hears "failed" and why (the report leaves before the session closes)."""
+    fleet_key = tmp_path / "fleet.key"
+    secret = FleetSecret(write_key_file(fleet_key))
+    with keyed_gate(tmp_path, fleet_key) as ep:
+        settings = ZenohSettings("client", connect=(ep,), auth=client_auth(secret))
+        cmd = [*AGENT, "--scenario", str(PAPER), "--id", "2", "--mavlink", f"tcp:127.0.0.1:{free_tcp_port()}"]
+        cmd += ["--zenoh", ep, "--fleet-key-file", str(fleet_key), "--log", str(tmp_path)]
+        with FleetMonitor("paper5", settings) as mon:
+            code, out, err = run_agent(cmd)
+            time.sleep(0.3)
+            report = mon.statuses().get(2)
+    assert code == 1, (out, err)
+    assert report is not None and report.state == "failed", report
+    end = json.loads((tmp_path / "agent_2.jsonl").read_text().splitlines()[-1])
+    assert end["k"] == "end" and end["state"] == "failed" and end["detail"] == report.detail
