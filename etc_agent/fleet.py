@@ -7,7 +7,8 @@ Run folder::
     scenario.toml       the scenario that ran (with the command line's overrides applied)
     agent_<id>.jsonl    each agent's log (etc_agent/agent_log.py)
     gate/               gate_events.jsonl and status.json
-    vehicle_<id>.tlog   each bundled vehicle's MAVLink telemetry log
+    vehicle_<id>.tlog   each bundled vehicle's MAVLink telemetry log (and vehicle_<id>_status.json)
+    epoch               the announced epoch, read by the bundled vehicles (scenario wind in mission time)
     logs/<process>.log  each process's stdout and stderr
     summary.json        the figures (etc_agent/summary.py), plus mode, comm, speedup, mission_wall_s, failures
     figures/*.png       the paper's figures (etc_agent/report.py)
@@ -53,6 +54,7 @@ from network.scenario import Scenario, parse_scenario
 from network.zenoh_config import ZenohSettings, free_tcp_port
 
 PR_SET_PDEATHSIG = 1
+EPOCH_FILE = "epoch"  # the announced epoch, for the bundled SITL vehicles (sitl-vehicle --epoch-file)
 
 
 class FleetError(RuntimeError):
@@ -296,6 +298,8 @@ class Fleet:
                         str(self.out / f"vehicle_{v.id}.tlog"),
                         "--status",
                         str(self.out / f"vehicle_{v.id}_status.json"),
+                        "--epoch-file",  # so that the scenario's wind gusts blow in mission time
+                        str(self.out / EPOCH_FILE),
                     ],
                 )
             for vid, child in vehicles.items():
@@ -378,6 +382,9 @@ class Fleet:
             runup = max(AgentCore(sc, vid).runup.duration for vid in sc.ids)
             epoch = time.time() + self.wall(runup + 1.0) + 0.3
             m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f, sent=time.time())
+            tmp = self.out / (EPOCH_FILE + ".tmp")
+            tmp.write_text(repr(epoch))
+            os.replace(tmp, self.out / EPOCH_FILE)
             mon.announce(m)
             self.mission = m
             clock = m.clock()

@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--epoch", type=float, default=None, help="wall time (time.time()) of mission time 0")
+    p.add_argument(
+        "--epoch-file",
+        default=None,
+        help="a file that will hold the epoch (written by etc-fleet run when it announces the start)",
+    )
     p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT")
     p.add_argument(
         "--home-enu", type=_triple, default=None, metavar="E,N,U", help="home relative to --origin"
@@ -146,6 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             udp_port=args.udp,
             speedup=args.speedup,
             epoch=args.epoch,
+            epoch_file=args.epoch_file,
             frame_hz=args.frame_hz,
             tlog=args.tlog,
             status=args.status,

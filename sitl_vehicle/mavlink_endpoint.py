@@ -40,6 +40,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -397,6 +398,7 @@ class EndpointConfig:
     udp_port: int | None = None
     speedup: float = 1.0
     epoch: float | None = None  # wall seconds of mission time 0 (network.clock.MissionClock)
+    epoch_file: str | None = None  # a file the launcher writes the epoch into once it announces the start
     frame_hz: float = 100.0  # simulation frames (I/O between them) per simulated second
     tlog: str | None = None
     status: str | None = None
@@ -440,14 +442,37 @@ class Endpoint:
             self.udp.setblocking(False)
         self.tlog = open(cfg.tlog, "wb") if cfg.tlog else None  # noqa: SIM115 - closed in close()
         self.wall_start = time.time()
-        self.epoch = cfg.epoch if cfg.epoch is not None else self.wall_start
-        # mission time at boot; the vehicle's own time counts from 0 at boot
-        self.t_boot = cfg.speedup * (self.wall_start - self.epoch)
-        node.stack.vehicle.wind_time_offset = self.t_boot
+        self.epoch_known = cfg.epoch is not None
+        self.adopt_epoch(cfg.epoch if cfg.epoch is not None else self.wall_start)
         self.meter = _RateMeter(self.wall_start, 0.0)
         self.clients_served = 0
 
     # ------------------------------------------------------------------------------------ helpers
+    def adopt_epoch(self, epoch: float) -> None:
+        """Mission time 0 is at wall time ``epoch``: the boot's mission time ``t_boot = K (wall_start -
+        epoch)`` moves, the pacing (``wall_of_sim``) does not, and the wind model (scenario gusts are in
+        mission time) follows."""
+        self.epoch = epoch
+        self.t_boot = self.cfg.speedup * (self.wall_start - epoch)
+        self.node.stack.vehicle.wind_time_offset = self.t_boot
+
+    def check_epoch_file(self) -> None:
+        """Adopt the epoch from ``cfg.epoch_file`` once it holds one (a number of wall seconds in [1e9,
+        1e10]); anything else there is counted (``bad_epoch_file``) and ignored."""
+        try:
+            text = Path(self.cfg.epoch_file).read_text()
+        except OSError:
+            return  # not written yet
+        try:
+            epoch = float(text)
+        except ValueError:
+            epoch = math.nan
+        if not (math.isfinite(epoch) and 1e9 <= epoch <= 1e10):
+            self.node.count("bad_epoch_file")
+            return
+        self.adopt_epoch(epoch)
+        self.epoch_known = True
+
     def mission_time(self) -> float:
         return self.t_boot + self.node.stack.t
 
@@ -554,7 +579,7 @@ class Endpoint:
         """Run until ``stop`` is set (by a signal handler) or ``duration`` simulated seconds passed."""
         stack, node = self.node.stack, self.node
         dt = 1.0 / self.cfg.frame_hz
-        next_status = time.time()
+        next_status = next_epoch_check = time.time()
         next_rtf = next_status + self.cfg.rtf_log_period_s
         while not self.stop and (duration is None or stack.t < duration):
             deadline = self.wall_of_sim(stack.t + dt)
@@ -567,6 +592,9 @@ class Endpoint:
             node.frame()
             self._write_out()
             now = time.time()
+            if self.cfg.epoch_file and not self.epoch_known and now >= next_epoch_check:
+                next_epoch_check = now + 0.1
+                self.check_epoch_file()
             if now >= next_status:
                 next_status = now + self.cfg.status_period_s
                 self.write_status()
@@ -592,6 +620,7 @@ class Endpoint:
             "sysid": self.node.sysid,
             "port": self.port,
             "personality": ap.personality.name,
+            "wall": time.time(),
             "sim_time": self.node.stack.t,
             "mission_time": self.mission_time(),
             "rtf": self.rtf(),

@@ -88,6 +88,12 @@ def test_the_run_folder_holds_logs_tlogs_and_run_json(process_run):
     ):
         assert key in s, key
     assert all(_gone(pid) for pid in info["pids"].values()), "a child outlived the run"
+    # the bundled vehicles took the announced epoch: their mission time (wind) is the agents'
+    epoch = float((run / "epoch").read_text())
+    for vid in range(1, 6):
+        st = json.loads((run / f"vehicle_{vid}_status.json").read_text())
+        assert st["counters"].get("bad_epoch_file", 0) == 0
+        assert st["mission_time"] == pytest.approx(2.0 * (st["wall"] - epoch), abs=0.3), st
 
 
 @pytest.mark.timeout(240)

@@ -175,3 +175,28 @@ def test_garbage_and_unknown_messages_are_counted_not_raised():
     g.node.feed(b"\xfd\x09\x00\x00\x00\xff\xbe\x39\x30\x00" + b"\x00" * 20)  # unknown msg id 12345
     assert g.node.counters.get("bad_data", 0) + g.node.counters.get("unknown_msgs", 0) > 0
     assert g.command(511, 32, 20_000)[0].result == 0  # still working
+
+
+def test_the_endpoint_adopts_the_epoch_from_its_file_and_keeps_its_pacing(tmp_path):
+    """Mission time (and with it the scenario's wind) moves to the announced epoch; the wall time each
+    simulated instant is due at does not; junk in the file is counted and ignored."""
+    from sitl_vehicle.mavlink_endpoint import Endpoint, EndpointConfig
+
+    gcs = Gcs()
+    f = tmp_path / "epoch"
+    ep = Endpoint(gcs.node, EndpointConfig(port=0, speedup=2.0, epoch_file=str(f)))
+    try:
+        assert ep.mission_time() == pytest.approx(0.0) and not ep.epoch_known
+        due = ep.wall_of_sim(5.0)
+        ep.check_epoch_file()  # not written yet
+        f.write_text("soon")
+        ep.check_epoch_file()
+        assert gcs.node.counters["bad_epoch_file"] == 1 and not ep.epoch_known
+        f.write_text(repr(ep.wall_start + 3.0))  # mission t = 0 comes 3 wall s after boot
+        ep.check_epoch_file()
+        assert ep.epoch_known
+        assert ep.mission_time() == pytest.approx(-6.0)  # speedup 2
+        assert gcs.node.stack.vehicle.wind_time_offset == pytest.approx(-6.0)
+        assert ep.wall_of_sim(5.0) == pytest.approx(due)
+    finally:
+        ep.close()
