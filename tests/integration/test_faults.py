@@ -27,6 +27,7 @@ from tests.integration.fleet_procs import (
     launcher,
     line_scenario,
     pids,
+    ticks,
     wait_mission_t,
 )
 from tests.integration.tcp_proxy import TcpProxy
@@ -114,10 +115,10 @@ def test_a_crashed_agent_rejoins_and_all_five_arrive(crash_run):
     rejoined = [r for r in recs if r.get("msg") == "rejoined"]
     assert len(rejoined) == 1
     t_rejoin, base = rejoined[0]["t"], rejoined[0]["seq_base"]
-    ticks = [r["t"] for r in recs if r.get("k") == "tick"]
-    assert min(ticks) < 1.0 and any(t_kill - 0.5 < t <= t_kill + 0.3 for t in ticks)  # first life
-    assert max(ticks) > s["t_f"] and t_rejoin < t_kill + 10.0  # second life
-    assert not [t for t in ticks if t_kill + 0.3 < t < t_rejoin - 1e-6]
+    t3 = [r["t"] for r in recs if r.get("k") == "tick"]
+    assert min(t3) < 1.0 and any(t_kill - 0.5 < t <= t_kill + 0.3 for t in t3)  # first life
+    assert max(t3) > s["t_f"] and t_rejoin < t_kill + 10.0  # second life
+    assert not [t for t in t3 if t_kill + 0.3 < t < t_rejoin - 1e-6]
     new = [r["seq"] for r in recs if r.get("k") == "sample" and r["t_k"] >= t_rejoin]
     old = [r["seq"] for r in recs if r.get("k") == "sample" and r["t_k"] < t_rejoin]
     assert new and min(new) == base + 1 > max(old)
@@ -229,8 +230,8 @@ def test_a_lost_vehicle_link_is_noticed_the_vehicle_holds_and_the_agent_recovers
     assert len(back) == 1 and back[0]["t"] > lost[0]["t"] + 4.0
     assert cpu < 0.4, f"the agent used {cpu:.0%} of a core on a dead link"
     assert proxy.connections >= 2  # pymavlink reconnected
-    ticks = [r["t"] for r in recs if r.get("k") == "tick"]
-    assert max(ticks) > sc_t_f(sc) and np.diff(ticks).max() < 0.3  # it kept its loop, and finished
+    tick_t = [r["t"] for r in recs if r.get("k") == "tick"]
+    assert max(tick_t) > sc_t_f(sc) and np.diff(tick_t).max() < 0.3  # it kept its loop, and finished
     # The vehicle held: its own telemetry (tlog) shows it at rest once GUID_TIMEOUT has passed.
     from pymavlink import mavutil
 
