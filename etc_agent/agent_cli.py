@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from etc_agent.agent_core import AgentCore
+from etc_agent.agent_core import AGENT_RATE_HZ, AgentCore, loop_period_s
 from etc_agent.agent_log import AgentLog
 from etc_agent.deploy import (
     CLOCK_SOURCES,
@@ -118,7 +118,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ (continuous baseline)")
     p.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
     p.add_argument(
-        "--rate", type=_positive, default=50.0, help="loop rate in mission Hz (at least a periodic comm rate)"
+        "--rate",
+        type=_positive,
+        default=AGENT_RATE_HZ,
+        help="loop rate in mission Hz (at least a periodic comm rate)",
     )
     p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
     p.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
@@ -380,9 +383,7 @@ class Agent:
     def fly(self, veh: VehicleLink, peer: PeerLink, m: MissionAnnouncement) -> None:
         clock = m.clock()
         core, frame, log = self.core, self.frame, self.log
-        # A periodic baseline faster than the loop would be capped at the loop rate (one packet per tick).
-        trig = core.coord.cfg.trigger
-        period = 1.0 / max(self.args.rate, getattr(trig, "rate_hz", 0.0))
+        period = loop_period_s(core.coord.cfg.trigger, self.args.rate)
         t_stop = self.sc.t_f + self.args.margin
         link_lost = False
         reported = "ready"

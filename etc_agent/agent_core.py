@@ -30,6 +30,15 @@ from etc_agent.trigger import Trigger, parse_comm
 from network.packet import Packet, Sample, SampleFilter, encode
 from network.scenario import Scenario
 
+#: The agent's loop rate (mission Hz): etc-agent --rate, and the in-process fleet's tick.
+AGENT_RATE_HZ = 50.0
+
+
+def loop_period_s(trigger: Trigger, rate_hz: float = AGENT_RATE_HZ) -> float:
+    """The agent's tick period: ``1 / rate_hz``, or shorter for a periodic baseline faster than that (the
+    agent sends at most one packet per edge and tick, so the loop must run at least at its rate)."""
+    return 1.0 / max(rate_hz, getattr(trigger, "rate_hz", 0.0))
+
 
 @dataclass(frozen=True)
 class SetpointENU:

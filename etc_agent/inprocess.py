@@ -20,7 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
-from etc_agent.agent_core import AgentCore, SetpointENU
+from etc_agent.agent_core import AgentCore, SetpointENU, loop_period_s
 from etc_agent.agent_log import AgentLog
 from etc_agent.summary import Trace, summarize
 from network.gate_rules import GateCore
@@ -90,7 +90,7 @@ def run_inprocess(
     scenario: Scenario,
     vehicles: dict[int, VehicleModel],
     comm: str = "etc",
-    dt: float = 0.005,
+    dt: float | None = None,
     t_end: float | None = None,
     margin_s: float = 1.0,
     on_tick: Callable[[float, dict[int, AgentCore]], None] | None = None,
@@ -102,9 +102,13 @@ def run_inprocess(
     """Fly ``scenario`` with the given vehicle models from ``t_start`` (negative: fly the run-up first)
     until ``t_end`` (default t_f + margin); ``keep_samples`` keeps every sample taken (with the plan's
     initial sample first) in ``FleetRun.samples``.  Traces are recorded from mission time 0; ``logs``
-    (one per vehicle) receive the same records as the agent processes write."""
+    (one per vehicle) receive the same records as the agent processes write.  The agents tick every
+    ``dt`` (default: the agent process's loop period, :func:`etc_agent.agent_core.loop_period_s`), the
+    vehicle models integrate their own physics in between."""
     if agents is None:
         agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
+    if dt is None:
+        dt = loop_period_s(next(iter(agents.values())).coord.cfg.trigger)
     gate = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
     traces = {vid: Trace(vid) for vid in agents}
     samples = {vid: [a.coord.own] for vid, a in agents.items()} if keep_samples else {}

@@ -39,6 +39,14 @@ def _on_grid(traces: list[Trace], grid: np.ndarray, attr: str) -> np.ndarray:
     return np.array([np.interp(grid, tr.t, getattr(tr, attr)) for tr in traces])
 
 
+def _last_running_tick(tr: Trace, t_f: float) -> float:
+    """The time of the vehicle's last tick with gamma < t_f (its last tick if it never arrives)."""
+    done = np.nonzero(np.asarray(tr.gamma) >= t_f - 1e-9)[0]
+    if not done.size:
+        return tr.t[-1]
+    return tr.t[done[0] - 1] if done[0] > 0 else 0.0
+
+
 def summarize(
     traces: list[Trace],
     t_f: float,
@@ -58,7 +66,9 @@ def summarize(
     gam = _on_grid(traces, grid, "gamma")
     gdot = _on_grid(traces, grid, "gamma_dot")
     spread = gam.max(axis=0) - gam.min(axis=0)
-    running = np.all(gam < t_f - 1e-9, axis=0)  # before anyone has arrived
+    # before anyone has arrived (the grid interpolates between ticks: across a vehicle's arrival tick
+    # gamma' would blend the pace and 0)
+    running = grid <= min(_last_running_tick(tr, t_f) for tr in traces)
 
     def after(x: np.ndarray, t0: float, mask: np.ndarray | None = None) -> float | None:
         sel = grid >= t0
