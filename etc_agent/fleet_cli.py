@@ -8,7 +8,9 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
 etc-fleet report DIR
 etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
 etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
-(``status`` and ``start`` are for a fleet deployed host by host: :mod:`etc_agent.operator_cli`.)
+etc-fleet host   DEPLOY.toml            (what this host's deployment file lists: agent, gate or both)
+(``host``, ``status`` and ``start`` are for a fleet deployed host by host: :mod:`etc_agent.host_cli`,
+:mod:`etc_agent.operator_cli`.)
 """
 
 from __future__ import annotations
@@ -65,6 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
     rep.add_argument("dir", type=Path)
     add_operator_commands(sub)
+    h = sub.add_parser("host", help="run this host's part of a fleet deployed host by host")
+    h.add_argument("deploy", type=Path, help="this host's deployment file")
     return p
 
 
@@ -77,6 +81,10 @@ def main(argv: list[str] | None = None) -> int:
         return report_main([str(args.dir)])
     if args.cmd in ("status", "start"):
         return run_operator(args)
+    if args.cmd == "host":
+        from etc_agent.host_cli import run_host
+
+        return run_host(args.deploy)
     try:
         sc = load_scenario(args.scenario)
         parse_comm(args.comm, 0.03)

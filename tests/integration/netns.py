@@ -31,7 +31,7 @@ from pathlib import Path
 import tomli_w
 
 from etc_agent.deploy import load_deployment, to_agent_argv, to_gate_argv
-from etc_agent.fleet import _die_with_parent, summarize_run
+from etc_agent.fleet import die_with_parent, summarize_run
 from network.scenario import Scenario, load_scenario
 
 SUBNET = "10.77.0"
@@ -128,7 +128,7 @@ class Lab:
                 stdout=f,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
-                preexec_fn=_die_with_parent,
+                preexec_fn=die_with_parent,
                 start_new_session=True,
             )
         self.procs.append(p)
