@@ -98,7 +98,7 @@ def main() -> int:
     ap.add_argument("--speedup", type=float, default=4.0, help="mission speedup of --processes")
     args = ap.parse_args()
     print_table(
-        f"{args.scenario.name}, in process (SITL cores, 5 ms ticks), packet = {WIRE_BYTES} B on a link",
+        f"{args.scenario.name}, in process (SITL vehicle cores, agents at 50 Hz), packet = {WIRE_BYTES} B on a link",
         summaries_inprocess(args.scenario),
     )
     if args.processes:
