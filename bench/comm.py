@@ -98,7 +98,8 @@ def main() -> int:
     ap.add_argument("--speedup", type=float, default=4.0, help="mission speedup of --processes")
     args = ap.parse_args()
     print_table(
-        f"{args.scenario.name}, in process (SITL vehicle cores, agents at 50 Hz), packet = {WIRE_BYTES} B on a link",
+        f"{args.scenario.name}, in process (SITL vehicle cores, agents at 50 Hz), "
+        f"packet = {WIRE_BYTES} B on a link",
         summaries_inprocess(args.scenario),
     )
     if args.processes:

@@ -6,8 +6,9 @@ The error ``e_i = ghat_i - gamma_i`` obeys ``e_i'' = -b e_i' + u_i`` with ``u_i 
 gd'_i))`` (network.digraph_theory.u_bar_practical), so between events
 ``t_{k+1} - t_k >= (1/|A|) ln(1 + c1 |A| / (|B| u_bar))`` (``inter_event_lower_bound``) with ``u_bar =
 sup |u_i|``.  The run is the paper scenario in process; ``u_i`` is read from every agent at every tick
-(every 20 ms, the agents' 50 Hz loop) until it arrives, and ``sup |u_i|`` per vehicle gives that vehicle's bound (the fleet's bound
-uses the largest).  Inter-event times count from the plan's sample at t = 0.
+(every 20 ms, the agents' 50 Hz loop) until it arrives, and ``sup |u_i|`` per vehicle gives that
+vehicle's bound (the fleet's bound uses the largest).  Inter-event times count from the plan's sample
+at t = 0.
 """
 
 from __future__ import annotations
