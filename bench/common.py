@@ -26,6 +26,7 @@ from etc_agent.inprocess import FleetRun, prescribed_vehicles, run_inprocess, si
 from network.gate_rules import DEFAULT_OVERHEAD_BYTES  # noqa: E402
 from network.packet import SIZE as PACKET_SIZE  # noqa: E402
 from network.scenario import Scenario, parse_scenario  # noqa: E402
+from tests.integration.fleet_procs import cpu_seconds  # noqa: E402
 
 PAPER = ROOT / "scenarios" / "paper_5uav.toml"
 OUT = ROOT / "bench" / "out"
@@ -127,17 +128,15 @@ def machine_note() -> str:
 # -- the multi-process fleet: its processes' CPU and memory, its agents' loop ----------------------------
 def proc_cpu_rss(pid: int) -> tuple[float, float] | None:
     """(CPU seconds used: utime + stime, resident MiB) of a live process, from /proc; None once it is gone."""
-    import os
-
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        cpu = cpu_seconds(pid)
         rss_kib = 0.0
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
             if line.startswith("VmRSS:"):
                 rss_kib = float(line.split()[1])
     except (OSError, IndexError, ValueError):
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK"), rss_kib / 1024.0
+    return cpu, rss_kib / 1024.0
 
 
 class ProcSampler:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -20,11 +19,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tests.integration.conftest_sitl import command, connect, retry_command, sitl_process  # noqa: E402
-
-
-def _cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")  # utime + stime
+from tests.integration.fleet_procs import cpu_seconds  # noqa: E402
 
 
 def main() -> None:
@@ -53,7 +48,7 @@ def main() -> None:
         while m.recv_match(blocking=False) is not None:
             pass  # drop what queued up during the takeoff
         received = 0
-        cpu0, wall0 = _cpu_seconds(s.proc.pid), time.time()
+        cpu0, wall0 = cpu_seconds(s.proc.pid), time.time()
         next_sp = wall0
         while time.time() - wall0 < args.seconds:
             if time.time() >= next_sp:
@@ -61,7 +56,7 @@ def main() -> None:
                 m.mav.set_position_target_local_ned_send(0, 1, 1, 1, 3520, 0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
             if m.recv_match(blocking=True, timeout=0.005) is not None:
                 received += 1
-        cpu1, wall1 = _cpu_seconds(s.proc.pid), time.time()
+        cpu1, wall1 = cpu_seconds(s.proc.pid), time.time()
         m.close()
         summary = json.loads(s.exit_summary().strip().splitlines()[-1].removeprefix("EXIT "))
     wall = wall1 - wall0

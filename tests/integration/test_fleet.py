@@ -16,17 +16,10 @@ import pytest
 from etc_agent.fleet import FleetOptions, run_fleet
 from network.scenario import load_scenario
 from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples
+from tests.integration.fleet_procs import gone
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml"
 pytestmark = pytest.mark.integration
-
-
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +80,7 @@ def test_the_run_folder_holds_logs_tlogs_and_run_json(process_run):
         "comm",
     ):
         assert key in s, key
-    assert all(_gone(pid) for pid in info["pids"].values()), "a child outlived the run"
+    assert all(gone(pid) for pid in info["pids"].values()), "a child outlived the run"
     # the bundled vehicles took the announced epoch: their mission time (wind) is the agents'
     epoch = float((run / "epoch").read_text())
     for vid in range(1, 6):
@@ -160,5 +153,5 @@ def test_a_killed_agent_ends_the_run_cleanly_with_a_report(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert any("agent_3" in f and "-9" in f for f in summary["failures"]), summary["failures"]
     info = json.loads((out / "run.json").read_text())
-    assert all(_gone(pid) for pid in info["pids"].values())
+    assert all(gone(pid) for pid in info["pids"].values())
     assert b"agent_3" in text

@@ -5,7 +5,6 @@ packets only, and each agent logs the clock offset of the announcement (its ``se
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,7 @@ import tomli_w
 from etc_agent.agent_log import read_records
 from etc_agent.fleet_cli import main as fleet_main
 from network.auth import write_key_file
+from tests.integration.fleet_procs import gone
 
 pytestmark = pytest.mark.integration
 
@@ -31,14 +31,6 @@ def pair_scenario(path: Path, t_f: float = 6.0) -> Path:
     }
     path.write_text(tomli_w.dumps(doc))
     return path
-
-
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 @pytest.mark.timeout(120)
@@ -60,6 +52,6 @@ def test_a_keyed_fleet_flies_on_authenticated_packets(tmp_path, monkeypatch):
         assert len(offsets) == 1 and abs(offsets[0]) < 0.5  # one host: the offset is the delivery delay
         end = [r for r in records if r.get("k") == "end"][-1]
         assert end["state"] == "arrived" and end["peer"].get("rejected", 0) == 0
-    assert all(_gone(pid) for pid in run["pids"].values())
+    assert all(gone(pid) for pid in run["pids"].values())
     assert not list(tmp_path.glob("etc-zenoh-auth-*")), "the gate's dictionary outlived it"
     assert fleet_main(["run", str(sc), "--fleet-key-file", str(tmp_path / "nowhere.key")]) == 2

@@ -3,7 +3,6 @@ vehicle's agent, from one deployment file; the agent dry-runs against a bundled 
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -13,18 +12,11 @@ import pytest
 
 from network.zenoh_config import free_tcp_port
 from tests.integration.conftest_sitl import sitl_process
+from tests.integration.fleet_procs import gone
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml"
 HOST = [sys.executable, "-m", "etc_agent.fleet_cli", "host"]
 pytestmark = pytest.mark.integration
-
-
-def _gone(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 def _run(cmd: list[str]) -> subprocess.CompletedProcess:
@@ -48,7 +40,7 @@ def test_one_file_starts_the_gate_then_the_agent_and_stops_the_gate_at_the_end(t
     m = re.search(rf"etc-fleet host: gate READY {re.escape(ep)} \(pid (\d+)\)", r.stdout)
     assert m, r.stdout
     assert "DRY-RUN PASS" in r.stdout
-    assert _gone(int(m.group(1)))  # the gate was stopped by its pid
+    assert gone(int(m.group(1)))  # the gate was stopped by its pid
     assert (tmp_path / "gate" / "gate_events.jsonl").exists() and (tmp_path / "agent_3.jsonl").exists()
 
 
