@@ -64,6 +64,19 @@ def gate(tmp_path: Path):
         proc.wait(timeout=10)
 
 
+def _wait_counter(status: Path, name: str, timeout: float = 5.0) -> None:
+    """Wait until the gate's status file (rewritten every 0.5 s) shows counter ``name``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if json.loads(status.read_text())["counters"].get(name):
+                return
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.05)
+    raise AssertionError(f"the gate never counted {name}")
+
+
 def test_gate_forwards_only_on_active_edges(gate):
     proc, ep, fleet, tmp = gate
     client = ZenohSettings("client", connect=(ep,))
@@ -84,6 +97,7 @@ def test_gate_forwards_only_on_active_edges(gate):
         sub = agent2.declare_subscriber(f"etc/{fleet}/rx/2", on_rx)
         time.sleep(0.3)  # let the declarations reach the router
         stranger.put(f"etc/{fleet}/tx/1", b"before the mission")  # rejected: no mission clock yet
+        _wait_counter(tmp / "status.json", "rejected_no_mission")  # it reached the gate before the start
         epoch = time.time() + 0.2
         mon.announce(MissionAnnouncement(fleet, epoch, speedup, 10.0))
         clock = MissionAnnouncement(fleet, epoch, speedup, 10.0).clock()
