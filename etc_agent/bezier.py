@@ -227,9 +227,9 @@ class Bezier:
 
 def stacked_derivatives(curve: Bezier, order: int) -> Bezier:
     """One curve whose value is ``[p(t), p'(t), ..., p^(order)(t)]`` concatenated (dimension
-    ``d (order + 1)``): the k-th derivative, of degree m - k, is elevated by k back to degree m, so that a
+    ``d (order + 1)``): the k-th derivative, of degree max(m - k, 0), is elevated back to degree m, so that a
     single evaluation gives them all (the agent's hot path needs p and its derivatives at one gamma)."""
-    parts = [curve.derivative(k).elevate(k) for k in range(order + 1)]
+    parts = [curve.derivative(k).elevate_to(curve.degree) for k in range(order + 1)]
     return Bezier(np.hstack([c.control_points for c in parts]), curve.t0, curve.t1)
 
 

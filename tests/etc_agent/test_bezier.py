@@ -243,3 +243,10 @@ def test_stacked_derivatives_give_the_curve_and_its_derivatives_in_one_evaluatio
         np.testing.assert_allclose(j[0:3], c(t), rtol=0, atol=1e-9)
         np.testing.assert_allclose(j[3:6], c.derivative(1)(t), rtol=0, atol=1e-9)
         np.testing.assert_allclose(j[6:9], c.derivative(2)(t), rtol=0, atol=1e-9)
+
+
+def test_stacked_derivatives_of_a_straight_line_keep_its_degree():
+    line = Bezier(np.array([[0.0, 0.0, 10.0], [0.0, 100.0, 10.0]]), 0.0, 10.0)
+    jet = stacked_derivatives(line, 2)
+    assert jet.degree == 1
+    np.testing.assert_allclose(jet(4.0), [0, 40, 10, 0, 10, 0, 0, 0, 0], atol=1e-12)
