@@ -354,7 +354,7 @@ class Agent:
             veh.poll()
             veh.send_setpoint(ready_ned)
             if m is not None:
-                self.check_clock(m, peer.mission_received_at or time.time())
+                self.check_clock(m, peer.mission_received_at)
                 if abs(m.speedup - self.args.speedup) > 1e-9:
                     raise AgentError(
                         f"the fleet announced speedup {m.speedup}, this agent runs {self.args.speedup}"
@@ -367,10 +367,14 @@ class Agent:
             if time.monotonic() > deadline:
                 raise AgentError(f"no start announcement within {self.args.start_timeout} mission s")
 
-    def check_clock(self, m: MissionAnnouncement, received_wall: float) -> None:
+    def check_clock(self, m: MissionAnnouncement, received_wall: float | None) -> None:
         """Log the announcement's clock offset and, with ``--clock-max-offset``, refuse to fly when it is
-        too large (AgentError).  Nothing to measure without ``sent``."""
+        too large (AgentError).  Nothing to measure without ``sent``, nor when the start came as a reply
+        to a query (``received_wall`` None: it may have been sent long before)."""
         if m.sent is None:
+            return
+        if received_wall is None:
+            self.info("clock offset not measured: the start came as a reply to a query")
             return
         self.info("clock offset", offset_s=received_wall - m.sent)
         if self.args.clock_max_offset is None:
@@ -473,7 +477,6 @@ def main(argv: list[str] | None = None) -> int:
         allow_non_loopback=args.allow_non_loopback,
         auth=client_auth(secret),
     )
-    peer = None
     ended = False
     state, detail, code = "stopped", "", 0
     try:
@@ -487,21 +490,31 @@ def main(argv: list[str] | None = None) -> int:
             except (AgentError, LinkError) as exc:  # reported while the session is still open
                 state, detail, code = "failed", str(exc), 1
                 agent.info(f"failed: {exc}")
+            except (KeyboardInterrupt, SystemExit) as exc:
+                state, detail, code = _stopped_by(exc)
+                agent.info("stopped by signal")
             ended = True
             agent.end(peer, state, detail)
-            time.sleep(0.2)  # let the report leave before the session closes
+            with contextlib.suppress(KeyboardInterrupt, SystemExit):
+                time.sleep(0.2)  # let the report leave before the session closes
     except (AgentError, LinkError) as exc:  # no session: the log has it
         state, detail, code = "failed", str(exc), 1
         agent.info(f"failed: {exc}")
     except (KeyboardInterrupt, SystemExit) as exc:
-        state, detail = "stopped", f"signal ({exc!r})"
-        code = 0 if isinstance(exc, SystemExit) and exc.code in (0, 143, None) else 130
-        agent.info("stopped by signal")
+        if not ended:
+            state, detail, code = _stopped_by(exc)
+            agent.info("stopped by signal")
     finally:
         if not ended:
             agent.end(None, state, detail)
         agent.log.close()
     return code
+
+
+def _stopped_by(exc: BaseException) -> tuple[str, str, int]:
+    """(state, detail, exit code) of a SIGTERM (SystemExit 143: exit 0) or Ctrl-C (exit 130)."""
+    code = 0 if isinstance(exc, SystemExit) and exc.code in (0, 143, None) else 130
+    return "stopped", f"signal ({exc!r})", code
 
 
 def _run(agent: Agent, args: argparse.Namespace, veh: VehicleLink, peer: PeerLink) -> tuple[str, str, int]:

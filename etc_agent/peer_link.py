@@ -14,8 +14,8 @@ the mission announcement and the agent's status report.  Shell only: no coordina
 * Mission: the announcement on ``etc/<fleet>/mission`` is taken by a :class:`network.mission.MissionLatch`
   (first valid start wins); on opening, and every 0.5 s while :meth:`wait_mission` waits, the link also
   queries the key, so an agent (re)started after the announcement still gets it.
-  :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start was taken, for the
-  clock offset measurement against the announcement's ``sent``.
+  :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start was taken from a live
+  put (None when it came as a reply to a query), for the clock offset against the announcement's ``sent``.
 * Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
   latest report, so a monitor started later can ask for it.
 """
@@ -185,21 +185,23 @@ class PeerLink:
     def _on_mission(self, sample: zenoh.Sample) -> None:
         try:
             if sample.kind == zenoh.SampleKind.PUT:
-                self._offer_mission(sample.payload.to_bytes())
+                self._offer_mission(sample.payload.to_bytes(), live=True)
         except Exception:
             self._internal_error()
 
     def _on_mission_reply(self, reply: zenoh.Reply) -> None:
         try:
             if reply.ok is not None:
-                self._offer_mission(reply.ok.payload.to_bytes())
+                self._offer_mission(reply.ok.payload.to_bytes(), live=False)
         except Exception:
             self._internal_error()
 
-    def _offer_mission(self, data: bytes) -> None:
+    def _offer_mission(self, data: bytes, live: bool) -> None:
+        """A live put is timed for the clock offset; a reply to a query (the announcement kept by a
+        monitor, possibly sent long ago) is not."""
         received = time.time()
         with self._cv:
-            if self.latch.offer(data) == "start":
+            if self.latch.offer(data) == "start" and live:
                 self.mission_received_at = received
             self._cv.notify_all()
 

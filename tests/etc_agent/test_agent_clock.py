@@ -47,6 +47,9 @@ def test_an_offset_beyond_the_limit_refuses_to_fly(tmp_path):
         a.check_clock(announcement(1.8e9 - 5.0), 1.8e9 - 5.2)
     assert offsets(tmp_path, a) == [pytest.approx(0.01), pytest.approx(-0.2)]
     a.check_clock(announcement(None), 0.0)  # an announcement without sent is never judged
+    # a start taken from a query reply (sent long ago, kept by a monitor) is not timed, not judged
+    a.check_clock(announcement(1.8e9 - 500.0), None)
+    assert offsets(tmp_path, a) == [pytest.approx(0.01), pytest.approx(-0.2)]
 
 
 def test_repeated_zenoh_endpoints_are_all_kept_and_bad_key_files_exit_2(tmp_path, capsys):
