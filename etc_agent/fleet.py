@@ -255,6 +255,8 @@ class Fleet:
     # -- the run ------------------------------------------------------------------------------------
     def launch(self) -> None:
         o, sc = self.opts, self.sc
+        for stale in (EPOCH_FILE, EPOCH_FILE + ".tmp"):  # a reused run folder: not this mission's epoch
+            (self.out / stale).unlink(missing_ok=True)
         port = free_tcp_port()
         self.endpoint = f"tcp/127.0.0.1:{port}"
         py = "-m"

@@ -14,6 +14,7 @@ bad field and exit 2, before anything starts.  The operator's commands are ``etc
 
 from __future__ import annotations
 
+import contextlib
 import select
 import signal
 import subprocess
@@ -57,6 +58,8 @@ def run_host(path: Path) -> int:
         ready, _, _ = select.select([gate.stdout], [], [], GATE_READY_TIMEOUT_S)
         line = gate.stdout.readline() if ready else ""
         if not line.startswith("READY"):
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                gate.wait(timeout=5.0)
             print(
                 f"etc-fleet host: the gate did not start (exit {gate.poll()}): {line.strip()}",
                 file=sys.stderr,
@@ -65,6 +68,9 @@ def run_host(path: Path) -> int:
         print(f"etc-fleet host: gate {line.strip()} (pid {gate.pid})", flush=True)
         threading.Thread(target=_relay, args=(gate.stdout,), daemon=True).start()  # never a full pipe
         return agent_cli.main(to_agent_argv(d))
+    except KeyboardInterrupt:
+        print("etc-fleet host: interrupted", file=sys.stderr)
+        return 130
     finally:
         if gate.poll() is None:
             gate.send_signal(signal.SIGTERM)

@@ -108,7 +108,7 @@ def run_inprocess(
     if agents is None:
         agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
     if dt is None:
-        dt = loop_period_s(next(iter(agents.values())).coord.cfg.trigger)
+        dt = min(loop_period_s(a.coord.cfg.trigger) for a in agents.values())
     gate = GateCore(scenario.schedule, scenario.network, scenario.t_f, scenario.ids)
     traces = {vid: Trace(vid) for vid in agents}
     samples = {vid: [a.coord.own] for vid, a in agents.items()} if keep_samples else {}

@@ -1,8 +1,9 @@
 """The launcher as a child process, and the faults done to it: shared by the fault tests
 (tests/integration/test_faults.py) and the fault table (bench/fault_table.py).
 
-Every process is started in its own session and the whole group is killed at the end, whatever
-happens; faults are injected by pid (from the run folder's ``run.json``), never by name."""
+The launcher runs in its own session and is killed at the end whatever happened; its children (each in
+its own session) carry a parent-death signal, so they go with it.  Their pids are in the run folder's
+``run.json``; faults are injected by pid, never by name."""
 
 from __future__ import annotations
 
@@ -32,7 +33,8 @@ def gone(pid: int) -> bool:
 
 @contextlib.contextmanager
 def launcher(out: Path, scenario: Path, *extra: str, speedup: float = 2.0):
-    """``etc-fleet run`` as a process in its own session; killed (group) at the end whatever happens."""
+    """``etc-fleet run`` as a process in its own session, killed at the end whatever happens (its
+    children follow by their parent-death signal)."""
     cmd = [sys.executable, "-m", "etc_agent.fleet_cli", "run", str(scenario), "--speedup", repr(speedup)]
     cmd += ["--out", str(out), "--no-figures", "--quiet", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
