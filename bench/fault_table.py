@@ -11,8 +11,10 @@ messages and data lost.
   --restart-gate --refresh 0.5``; the launcher interrupted with SIGINT (Ctrl-C) at t = 4 s.
 
 *Data lost* is checked, not assumed: every agent log must end with its ``end`` record, every surviving
-agent's ticks must have no gap over 0.3 mission s, and the summary's deliveries must not be below the
-gate's flushed event log.  The vehicle link lost and a peer that never starts are in the fault tests
+agent's ticks must have no gap over 0.3 mission s, and the summary's deliveries (summed over the gate's
+lives) must cover every sample the agents took from their rx keys.  In process there are no logs to lose
+("n/a"); what is checked there is that every vehicle arrives on every seed.  The vehicle link lost and a
+peer that never starts are in the fault tests
 (tests/integration/test_faults.py) with their own assertions.  A command that prints figures, not a test.
 """
 
@@ -49,13 +51,14 @@ def lossy_rows() -> list[list]:
         ("periodic 100 Hz", "periodic:100", 0.0),
     ):
         m = lossy_means(comm, refresh, 0.2, 0.05, 0.0, [1, 2, 3, 4])
+        arrived = "all arrive" if m["all_arrived"] == 1.0 else "NOT ALL ARRIVE"
         rows.append(
             [
-                f"20% loss + 50 ms delay, {label}",
-                f"all arrive; worst estimate mismatch {m['mismatch_max']:.3f} (h = 0.03)",
+                f"20% loss + 50 ms delay, {label} (seeds 1-4)",
+                f"{arrived}; worst estimate mismatch {m['mismatch_max']:.3f} (mean over seeds; h = 0.03)",
                 ms(m["spread"]),
                 f"{m['deliveries']:.0f}",
-                "none",
+                "n/a",
             ]
         )
     return rows
@@ -75,7 +78,7 @@ def partition_row() -> list:
         f"its owed sample goes out on the first active edge; {peak(spread, 14.0, 20.0):.3f} after t = 14 s",
         ms(run.summary["arrival_spread_s"]),
         str(run.summary["deliveries"]),
-        "none",
+        "n/a",
     ]
 
 
@@ -95,13 +98,12 @@ def logs_complete(out: Path, survivors: tuple[int, ...]) -> str:
 def process_rows(tmp: Path) -> list[list]:
     out = tmp / "crash"
     s, code, _, t_a, t_g = fly_with_crashes(out)
-    ev = read_records(out / "gate" / "gate_events.jsonl")
-    logged = sum(e.get("outcome") == "delivered" for e in ev)
+    taken = sum(r.get("k") == "rx" for v in (1, 2, 3, 4, 5) for r in read_records(out / f"agent_{v}.jsonl"))
     rejoin = [r for r in read_records(out / "agent_3.jsonl") if r.get("msg") == "rejoined"]
     down = f"{rejoin[0]['t'] - t_a:.1f} s" if rejoin else "never"
     lost = logs_complete(out, (1, 2, 4, 5))
-    if s["deliveries"] < logged:
-        lost += f"; summary deliveries {s['deliveries']} < logged {logged}"
+    if s["deliveries"] < taken:  # the agents took more samples from rx than the gate's counts hold
+        lost += f"; agents took {taken} samples, the summary counts {s['deliveries']} deliveries"
     arrived = sum(a is not None for a in s["arrival_s"])
     rows = [
         [

@@ -23,7 +23,7 @@ from etc_agent.fault_sim import run_measured, with_network  # noqa: E402
 from network.scenario import load_scenario  # noqa: E402
 
 PAPER = Path(__file__).resolve().parents[1] / "scenarios" / "paper_5uav.toml"
-COLUMNS = ("spread", "tx", "deliveries", "lost", "mismatch_max", "mismatch_mean")
+COLUMNS = ("spread", "tx", "deliveries", "lost", "mismatch_max", "mismatch_mean", "all_arrived")
 
 
 def lossy_means(
@@ -43,6 +43,7 @@ def lossy_means(
                 run.gate.counters["dropped_loss"],
                 run.meter.worst(2.0),
                 run.meter.mean(1.0),
+                float(None not in s["arrival_s"]),
             )
         )
     return dict(zip(COLUMNS, np.mean(np.array(rows, dtype=float), axis=0), strict=True))
@@ -64,7 +65,7 @@ def main() -> None:
     )
     print(f"{'mode':<22}{'spread s':>10}{'tx':>8}{'deliv':>8}{'lost':>7}{'mm max':>9}{'mm mean':>9}")
     for comm, refresh in modes:
-        m = list(lossy_means(comm, refresh, args.loss, args.latency, args.jitter, seeds).values())
+        m = list(lossy_means(comm, refresh, args.loss, args.latency, args.jitter, seeds).values())[:6]
         name = comm if refresh == 0 else f"{comm} refresh {refresh:g} s"
         print(f"{name:<22}{m[0]:>10.4f}{m[1]:>8.0f}{m[2]:>8.0f}{m[3]:>7.0f}{m[4]:>9.4f}{m[5]:>9.4f}")
 

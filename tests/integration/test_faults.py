@@ -144,7 +144,9 @@ def test_a_crashed_gate_restarts_and_the_fleet_flies_on(crash_run):
     after = [e for e in ev if e["outcome"] == "delivered" and e["t"] > t_gate + 1.0]
     assert len({e["sender"] for e in after}) >= 3, after
     assert (out / "gate" / "status_life1.json").exists()
-    assert s["deliveries"] >= sum(e["outcome"] == "delivered" for e in ev)  # the killed life's too
+    # every sample an agent took from rx was a delivery the summary counts (the killed life's included)
+    taken = sum(r.get("k") == "rx" for v in range(1, 6) for r in read_records(out / f"agent_{v}.jsonl"))
+    assert 0 < taken <= s["deliveries"], (taken, s["deliveries"])
     for vid in s["exit_codes"]:
         if vid.startswith("agent_") and "~" not in vid:
             assert s["exit_codes"][vid] == 0
