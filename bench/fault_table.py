@@ -34,7 +34,14 @@ from bench.faults import lossy_means  # noqa: E402
 from etc_agent.agent_log import read_records  # noqa: E402
 from etc_agent.fault_sim import calm, held_back_run, with_partition  # noqa: E402
 from network.scenario import load_scenario  # noqa: E402
-from tests.integration.fleet_procs import PAPER, fly_interrupted, fly_with_crashes, ticks  # noqa: E402
+from tests.integration.fleet_procs import (  # noqa: E402
+    PAPER,
+    fly_interrupted,
+    fly_with_a_cut_link,
+    fly_with_a_mute_peer,
+    fly_with_crashes,
+    ticks,
+)
 
 HEADERS = ("fault", "what happened", "arrival spread ms", "messages (deliveries)", "data lost")
 
@@ -126,6 +133,42 @@ def process_rows(tmp: Path) -> list[list]:
             "-",
             str(s["deliveries"]),
             logs_complete(out, (1, 2, 3, 4, 5)),
+        ]
+    )
+    rows += link_and_peer_rows(tmp)
+    return rows
+
+
+def link_and_peer_rows(tmp: Path) -> list[list]:
+    r = fly_with_a_cut_link(tmp / "link")
+    recs = read_records(r.out / "agent_1.jsonl")
+    lost = next((x["t"] for x in recs if x.get("msg") == "vehicle link lost"), None)
+    back = next((x["t"] for x in recs if x.get("msg") == "vehicle link back"), None)
+    end = recs[-1] if recs else {}
+    t = np.array([x["t"] for x in recs if x.get("k") == "tick"])
+    gap = float(np.diff(t).max()) if t.size > 1 else float("nan")
+    held = max(r.speeds_held) if r.speeds_held else float("nan")
+    rows = [
+        [
+            f"vehicle link cut at t = {r.t_cut:.1f} s for 10 mission s (one vehicle, TCP proxy)",
+            f"exit {r.code}; noticed after {lost - r.t_cut:.2f} s (--link-timeout 1 s); the vehicle held "
+            f"(speed <= {held:.2f} m/s from 8 s after the cut); agent {100 * r.agent_cpu:.0f}% of a core "
+            f"meanwhile; link back at t = {back:.1f} s; arrived: {end.get('state') == 'arrived'}",
+            "-",
+            "-",
+            "none" if end.get("k") == "end" and gap < 0.3 else f"end record missing or tick gap {gap:.2f} s",
+        ]
+    ]
+    p = fly_with_a_mute_peer(tmp / "peer")
+    ticked = any(x.get("k") == "tick" for x in read_records(p.out / "agent_1.jsonl"))
+    rows.append(
+        [
+            "a peer whose vehicle never speaks (two vehicles)",
+            f"exit {p.code} after {p.wall_s:.0f} s wall: {'; '.join(p.summary['failures'])[:90]}; "
+            f"nothing flew: {not ticked}",
+            "-",
+            "-",
+            "none",
         ]
     )
     return rows

@@ -11,10 +11,14 @@ import contextlib
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from etc_agent.agent_log import read_records
 from etc_agent.fleet import last_tick
@@ -119,3 +123,86 @@ def line_scenario(path: Path, n: int, t_f: float = 10.0) -> Path:
     }
     path.write_text(tomli_w.dumps(doc))
     return path
+
+
+def sitl(sc: Path, vid: int, tmp: Path, *extra: str):
+    """A bundled SITL vehicle of scenario ``sc`` at speedup 2 (tests/integration/conftest_sitl.py)."""
+    from tests.integration.conftest_sitl import sitl_process
+
+    return sitl_process(
+        "--scenario", str(sc), "--id", str(vid), "--speedup", "2", "--ekf-delay", "2", *extra, tmp=tmp
+    )
+
+
+@dataclass
+class PeerNeverReady:
+    code: int
+    summary: dict
+    wall_s: float
+    out: Path
+
+
+def fly_with_a_mute_peer(tmp: Path, ready_timeout: float = 40.0) -> PeerNeverReady:
+    """Two vehicles; vehicle 2's URL is a socket that accepts and never speaks (a vehicle that does not
+    boot): the launcher waits ``--ready-timeout`` mission s for it."""
+    sc = line_scenario(tmp / "pair.toml", 2)
+    mute = socket.socket()
+    mute.bind(("127.0.0.1", 0))
+    mute.listen(1)
+    out = tmp / "run"
+    try:
+        with sitl(sc, 1, tmp) as v1:
+            urls = f"tcp:127.0.0.1:{v1.port},tcp:127.0.0.1:{mute.getsockname()[1]}"
+            t0 = time.monotonic()
+            extra = ("--vehicles", "external", "--vehicle-urls", urls, "--ready-timeout", repr(ready_timeout))
+            with launcher(out, sc, *extra) as proc:
+                proc.communicate(timeout=120)
+            wall = time.monotonic() - t0
+    finally:
+        mute.close()
+    return PeerNeverReady(proc.returncode, json.loads((out / "summary.json").read_text()), wall, out)
+
+
+@dataclass
+class LinkCut:
+    code: int
+    text: str
+    out: Path
+    t_f: float
+    t_cut: float  # mission time of the cut
+    agent_cpu: float  # the agent's CPU share (of one core) while the link was down
+    proxy_connections: int
+    speeds_held: list[float]  # the vehicle's speed (its own tlog) from 8 mission s after the cut
+
+
+def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 5.0) -> LinkCut:
+    """One vehicle flown through a TCP proxy that is cut at mission t = 3 s for ``cut_wall_s`` wall s
+    (10 mission s at speedup 2: GUID_TIMEOUT, 3 s, then braking to the held point) and restored."""
+    from pymavlink import mavutil
+
+    from tests.integration.tcp_proxy import TcpProxy
+
+    sc = line_scenario(tmp / "solo.toml", 1, t_f=20.0)
+    out = tmp / "run"
+    tlog = tmp / "vehicle.tlog"
+    with sitl(sc, 1, tmp, "--tlog", str(tlog)) as v1, TcpProxy(("127.0.0.1", v1.port)) as proxy:
+        extra = ("--vehicles", "external", "--vehicle-urls", f"tcp:127.0.0.1:{proxy.port}")
+        with launcher(out, sc, *extra) as proc:
+            t_cut = wait_mission_t(out, 3.0)
+            agent = pids(out)["agent_1"]
+            wall_cut = time.time()
+            cpu0 = cpu_seconds(agent)
+            proxy.cut()
+            time.sleep(cut_wall_s)
+            cpu = (cpu_seconds(agent) - cpu0) / cut_wall_s
+            wall_restore = time.time()
+            proxy.restore()
+            text, _ = proc.communicate(timeout=120)
+    log = mavutil.mavlink_connection(str(tlog))
+    speeds = []
+    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        if wall_cut + 4.0 < m._timestamp < wall_restore:  # > 8 mission s after the cut
+            speeds.append(float(np.linalg.norm([m.vx, m.vy, m.vz])))
+    return LinkCut(
+        proc.returncode, text.decode(errors="replace"), out, 20.0, t_cut, cpu, proxy.connections, speeds
+    )

@@ -7,9 +7,6 @@ launcher, agents, gate and bundled SITL vehicles over loopback at speedup 2."""
 from __future__ import annotations
 
 import json
-import socket
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,20 +14,16 @@ import pytest
 from etc_agent.agent_log import read_records
 from etc_agent.fault_sim import calm, held_back_run, run_measured, with_network, with_partition
 from network.scenario import load_scenario
-from tests.integration.conftest_sitl import sitl_process
 from tests.integration.fleet_procs import (
     PAPER,
-    cpu_seconds,
     fly_interrupted,
+    fly_with_a_cut_link,
+    fly_with_a_mute_peer,
     fly_with_crashes,
     gone,
-    launcher,
-    line_scenario,
     pids,
     ticks,
-    wait_mission_t,
 )
-from tests.integration.tcp_proxy import TcpProxy
 
 pytestmark = pytest.mark.integration
 
@@ -170,80 +163,33 @@ def test_ctrl_c_mid_mission_ends_every_log_and_process_and_writes_the_summary(tm
     assert json.loads(ev)["stopped"] is True
 
 
-# -- small scenarios for one or two external vehicles ----------------------------------------------
-def _sitl(sc: Path, vid: int, tmp: Path, *extra: str):
-    return sitl_process(
-        "--scenario", str(sc), "--id", str(vid), "--speedup", "2", "--ekf-delay", "2", *extra, tmp=tmp
-    )
-
-
+# -- a peer that never gets ready ----------------------------------------------------------------------
 @pytest.mark.timeout(240)
 def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
     """Vehicle 2's URL is a socket that accepts and never speaks (a vehicle that does not boot): the
     launcher waits --ready-timeout mission s, names vehicle 2 only, and nothing flies or is left over."""
-    sc = line_scenario(tmp_path / "pair.toml", 2)
-    mute = socket.socket()
-    mute.bind(("127.0.0.1", 0))
-    mute.listen(1)
-    out = tmp_path / "run"
-    try:
-        with _sitl(sc, 1, tmp_path) as v1:
-            urls = f"tcp:127.0.0.1:{v1.port},tcp:127.0.0.1:{mute.getsockname()[1]}"
-            t0 = time.monotonic()
-            extra = ("--vehicles", "external", "--vehicle-urls", urls, "--ready-timeout", "40")
-            with launcher(out, sc, *extra) as proc:
-                text, _ = proc.communicate(timeout=120)
-            wall = time.monotonic() - t0
-    finally:
-        mute.close()
-    assert proc.returncode == 1
-    s = json.loads((out / "summary.json").read_text())
-    msg = "; ".join(s["failures"])
+    r = fly_with_a_mute_peer(tmp_path)
+    assert r.code == 1
+    msg = "; ".join(r.summary["failures"])
     assert "vehicles [2] not ready after 40 mission s" in msg, msg
-    assert 20.0 <= wall < 60.0
-    assert not [r for r in read_records(out / "agent_1.jsonl") if r.get("k") == "tick"]
-    assert all(gone(pid) for pid in pids(out).values())
+    assert 20.0 <= r.wall_s < 60.0
+    assert not [x for x in read_records(r.out / "agent_1.jsonl") if x.get("k") == "tick"]
+    assert all(gone(pid) for pid in pids(r.out).values())
 
 
 # -- the vehicle link lost -----------------------------------------------------------------------------
 @pytest.mark.timeout(240)
 def test_a_lost_vehicle_link_is_noticed_the_vehicle_holds_and_the_agent_recovers(tmp_path):
-    sc = line_scenario(tmp_path / "solo.toml", 1, t_f=20.0)
-    out = tmp_path / "run"
-    tlog = tmp_path / "vehicle.tlog"
-    with _sitl(sc, 1, tmp_path, "--tlog", str(tlog)) as v1, TcpProxy(("127.0.0.1", v1.port)) as proxy:
-        extra = ("--vehicles", "external", "--vehicle-urls", f"tcp:127.0.0.1:{proxy.port}")
-        with launcher(out, sc, *extra) as proc:
-            t_cut = wait_mission_t(out, 3.0)
-            agent = pids(out)["agent_1"]
-            wall_cut = time.time()
-            cpu0 = cpu_seconds(agent)
-            proxy.cut()
-            time.sleep(5.0)  # 10 mission s: GUID_TIMEOUT (3 s), then braking from 7 m/s to the held point
-            cpu = (cpu_seconds(agent) - cpu0) / 5.0
-            wall_restore = time.time()
-            proxy.restore()
-            text, _ = proc.communicate(timeout=120)
-    assert proc.returncode == 0, text[-2000:]
-    recs = read_records(out / "agent_1.jsonl")
-    lost = [r for r in recs if r.get("msg") == "vehicle link lost"]
-    back = [r for r in recs if r.get("msg") == "vehicle link back"]
-    assert len(lost) == 1 and t_cut < lost[0]["t"] < t_cut + 1.0 + 0.5, lost  # --link-timeout 1 s
+    r = fly_with_a_cut_link(tmp_path)
+    assert r.code == 0, r.text[-2000:]
+    recs = read_records(r.out / "agent_1.jsonl")
+    lost = [x for x in recs if x.get("msg") == "vehicle link lost"]
+    back = [x for x in recs if x.get("msg") == "vehicle link back"]
+    assert len(lost) == 1 and r.t_cut < lost[0]["t"] < r.t_cut + 1.0 + 0.5, lost  # --link-timeout 1 s
     assert len(back) == 1 and back[0]["t"] > lost[0]["t"] + 4.0
-    assert cpu < 0.4, f"the agent used {cpu:.0%} of a core on a dead link"
-    assert proxy.connections >= 2  # pymavlink reconnected
-    tick_t = [r["t"] for r in recs if r.get("k") == "tick"]
-    assert max(tick_t) > sc_t_f(sc) and np.diff(tick_t).max() < 0.3  # it kept its loop, and finished
-    # The vehicle held: its own telemetry (tlog) shows it at rest once GUID_TIMEOUT has passed.
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(tlog))
-    speeds = []
-    while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        if wall_cut + 4.0 < m._timestamp < wall_restore:  # > 8 mission s after the cut
-            speeds.append(float(np.linalg.norm([m.vx, m.vy, m.vz])))
-    assert speeds and max(speeds) < 0.5, speeds[-5:]
-
-
-def sc_t_f(path: Path) -> float:
-    return load_scenario(path).t_f
+    assert r.agent_cpu < 0.4, f"the agent used {r.agent_cpu:.0%} of a core on a dead link"
+    assert r.proxy_connections >= 2  # pymavlink reconnected
+    tick_t = [x["t"] for x in recs if x.get("k") == "tick"]
+    assert max(tick_t) > r.t_f and np.diff(tick_t).max() < 0.3  # it kept its loop, and finished
+    # the vehicle held: its own telemetry (tlog) shows it at rest once GUID_TIMEOUT has passed
+    assert r.speeds_held and max(r.speeds_held) < 0.5, r.speeds_held[-5:]
