@@ -140,11 +140,14 @@ def process_rows(tmp: Path) -> list[list]:
 
 
 def link_and_peer_rows(tmp: Path) -> list[list]:
+    for sub in ("link", "peer"):
+        (tmp / sub).mkdir()
     r = fly_with_a_cut_link(tmp / "link")
     recs = read_records(r.out / "agent_1.jsonl")
     lost = next((x["t"] for x in recs if x.get("msg") == "vehicle link lost"), None)
     back = next((x["t"] for x in recs if x.get("msg") == "vehicle link back"), None)
     end = recs[-1] if recs else {}
+    last = next((x for x in reversed(recs) if x.get("k") == "tick"), {})
     t = np.array([x["t"] for x in recs if x.get("k") == "tick"])
     gap = float(np.diff(t).max()) if t.size > 1 else float("nan")
     held = max(r.speeds_held) if r.speeds_held else float("nan")
@@ -153,7 +156,8 @@ def link_and_peer_rows(tmp: Path) -> list[list]:
             f"vehicle link cut at t = {r.t_cut:.1f} s for 10 mission s (one vehicle, TCP proxy)",
             f"exit {r.code}; noticed after {lost - r.t_cut:.2f} s (--link-timeout 1 s); the vehicle held "
             f"(speed <= {held:.2f} m/s from 8 s after the cut); agent {100 * r.agent_cpu:.0f}% of a core "
-            f"meanwhile; link back at t = {back:.1f} s; arrived: {end.get('state') == 'arrived'}",
+            f"meanwhile; link back at t = {back:.1f} s; gamma {last.get('g', float('nan')):.1f} of "
+            f"{r.t_f:.0f} at the end (the law slows gamma while the vehicle is held back)",
             "-",
             "-",
             "none" if end.get("k") == "end" and gap < 0.3 else f"end record missing or tick gap {gap:.2f} s",
@@ -164,7 +168,7 @@ def link_and_peer_rows(tmp: Path) -> list[list]:
     rows.append(
         [
             "a peer whose vehicle never speaks (two vehicles)",
-            f"exit {p.code} after {p.wall_s:.0f} s wall: {'; '.join(p.summary['failures'])[:90]}; "
+            f"exit {p.code} after {p.wall_s:.0f} s wall: {p.summary['failures'][0].split(' (see')[0]}; "
             f"nothing flew: {not ticked}",
             "-",
             "-",
