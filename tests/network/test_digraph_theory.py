@@ -363,7 +363,8 @@ def test_inter_event_bound_is_below_the_worst_case_trigger_time(b: float, c1: fl
     def e(t: float) -> float:
         return u * (t / b + math.expm1(-b * t) / (b * b))
 
-    t_hit = brentq(lambda t: e(t) - c1, 0.0, 1e3)
+    # e(t) >= u (t / b - 1 / b^2), so e reaches c1 before b c1 / u + 1 / b: the bracket's upper end
+    t_hit = brentq(lambda t: e(t) - c1, 0.0, b * c1 / u + 1.0 / b + 1.0)
     assert dt.inter_event_lower_bound(b, c1, u) <= t_hit * (1 + 1e-9)
 
 
