@@ -65,9 +65,12 @@ def main() -> None:
     )
     print(f"{'mode':<22}{'spread s':>10}{'tx':>8}{'deliv':>8}{'lost':>7}{'mm max':>9}{'mm mean':>9}")
     for comm, refresh in modes:
-        m = list(lossy_means(comm, refresh, args.loss, args.latency, args.jitter, seeds).values())[:6]
+        m = lossy_means(comm, refresh, args.loss, args.latency, args.jitter, seeds)
         name = comm if refresh == 0 else f"{comm} refresh {refresh:g} s"
-        print(f"{name:<22}{m[0]:>10.4f}{m[1]:>8.0f}{m[2]:>8.0f}{m[3]:>7.0f}{m[4]:>9.4f}{m[5]:>9.4f}")
+        print(
+            f"{name:<22}{m['spread']:>10.4f}{m['tx']:>8.0f}{m['deliveries']:>8.0f}{m['lost']:>7.0f}"
+            f"{m['mismatch_max']:>9.4f}{m['mismatch_mean']:>9.4f}"
+        )
 
 
 if __name__ == "__main__":
