@@ -9,7 +9,9 @@ The agent process (MAVLink + zenoh) and the in-process fleet both drive this sam
   ENU state and returns the setpoint to fly and the encoded packets to publish.
 
 Setpoint along the desired trajectory at virtual time gamma (chain rule):
-``p = pd(gamma)``, ``v = pd'(gamma) gamma'``, ``a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''``;
+``p = pd(gamma)``, ``v = pd'(gamma) gamma'``, ``a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''_ff``, with
+``gamma''_ff`` the fed-forward part of the law's gamma'' and ``v``, ``a`` bounded by the vehicle's limits
+(:mod:`etc_agent.setpoint_limits`; every clipped setpoint is counted in ``counters["clipped_setpoints"]``);
 after arrival (gamma = t_f) it holds the final point.  Before mission time 0 the agent flies the run-up
 (:mod:`etc_agent.runup`) that brings it to its initial position at the trajectory's initial velocity.
 """
@@ -26,6 +28,7 @@ from etc_agent.coordinator import Coordinator, CoordinatorConfig, Measurement
 from etc_agent.estimator import EstimatorModel, Pace
 from etc_agent.law import Gains
 from etc_agent.runup import RunUp
+from etc_agent.setpoint_limits import Limits, bound, feedforward_gdd
 from etc_agent.trigger import Trigger, parse_comm
 from network.packet import Packet, Sample, SampleFilter, encode
 from network.scenario import Scenario
@@ -81,6 +84,19 @@ def coordinator_config(
     )
 
 
+def scenario_kinematic_limits(scenario: Scenario) -> dict[str, float]:
+    """The scenario's ``[limits]`` that bound the setpoints (:class:`etc_agent.setpoint_limits.Limits`)."""
+    lim = scenario.limits
+    return dict(
+        speed_h=lim.speed_h,
+        climb=lim.climb,
+        descent=lim.descent,
+        accel_h=lim.accel_h,
+        accel_up=lim.accel_up,
+        accel_down=lim.accel_down,
+    )
+
+
 class AgentCore:
     """Coordination, validation and setpoints of vehicle ``vid`` in ``scenario``."""
 
@@ -92,7 +108,11 @@ class AgentCore:
         max_future_s: float = 0.5,
         runup_accel: float = 2.0,
         refresh_s: float = 0.0,
+        feedforward: str = "pace",
     ):
+        feedforward_gdd(feedforward, 0.0, 0.0)  # an unknown mode is a ValueError here, not mid-flight
+        self.feedforward = feedforward
+        self.limits = Limits(**scenario_kinematic_limits(scenario))
         self.scenario = scenario
         self.vid = vid
         self.path = desired_path(scenario, vid)
@@ -167,7 +187,15 @@ class AgentCore:
             return SetpointENU(self.path(self.scenario.t_f), np.zeros(3), np.zeros(3))
         j = self.jet(g)
         v = j[3:6]
-        return SetpointENU(j[0:3], v * gd, j[6:9] * gd * gd + v * gdd)
+        gdd_ff = feedforward_gdd(self.feedforward, gdd, c.alpha)
+        vel, acc, clipped = bound(v * gd, j[6:9] * gd * gd + v * gdd_ff, self.limits)
+        if clipped:
+            self.counters["clipped_setpoints"] += 1
+        return SetpointENU(j[0:3], np.array(vel), np.array(acc))
+
+    def tighten_limits(self, limits: Limits) -> None:
+        """Bound the setpoints by ``limits`` too (a connected autopilot's own, read at connect)."""
+        self.limits = self.limits.tighter(limits)
 
     @property
     def rejected(self) -> int:

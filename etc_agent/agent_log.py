@@ -3,7 +3,8 @@
 Flushed to the OS at least every ``flush_s`` wall seconds (and at close), so a killed agent loses at
 most that last fraction of a second.  Records (``k`` is the kind):
 
-* ``{"k": "tick", "t", "g", "gd", "gdd", "alpha", "pos": [e, n, u], "epf": [...], "est": {j: ghat}}``
+* ``{"k": "tick", "t", "g", "gd", "gdd", "alpha", "pos": [e, n, u], "epf": [...], "acc": [...],
+  "est": {j: ghat}}`` (``acc``: the commanded acceleration, ENU m/s^2)
 * ``{"k": "sample", "t_k", "g", "gd", "seq"}`` (an event, or a periodic sample)
 * ``{"k": "tx", "t", "seq", "dest", "resend"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
 * ``{"k": "info", "t", "msg", ...}`` for the flight sequence, ``{"k": "end", ...}`` with counters.
@@ -65,6 +66,7 @@ class AgentLog:
             alpha=c.alpha,
             pos=[float(x) for x in pos],
             epf=[float(x) for x in (pos - core.path(c.gamma))],
+            acc=[float(x) for x in out.setpoint.acc],
             est={str(j): c.estimate_of(j, now) for j in core.scenario.schedule.in_neighbours(core.vid, now)},
         )
 
@@ -101,11 +103,12 @@ def read_trace(path: str | Path, vid: int) -> Trace:
     for r in read_records(path):
         k = r.get("k")
         if k == "tick" and r["t"] >= 0.0:
-            tr.add(r["t"], r["g"], r["gd"], r["pos"], r["epf"])
+            tr.add(r["t"], r["g"], r["gd"], r["pos"], r["epf"], r.get("acc", (0.0, 0.0, 0.0)))
         elif k == "sample":
             tr.sample_times.append(r["t_k"])
         elif k == "tx":
             tr.transmissions += 1
         elif k == "end":
             tr.rejected = int(r.get("rejected", 0))
+            tr.clipped_setpoints = int(r.get("clipped_setpoints", 0))
     return tr

@@ -138,12 +138,13 @@ def run_inprocess(
             if keep_samples:
                 samples[vid].extend(out.samples)
             c = a.coord
-            tr.add(t, c.gamma, c.gamma_dot, pos, pos - a.path(c.gamma))
+            tr.add(t, c.gamma, c.gamma_dot, pos, pos - a.path(c.gamma), out.setpoint.acc)
         if on_tick is not None:
             on_tick(t, agents)
     for vid, a in agents.items():
         traces[vid].transmissions = a.counters["transmissions"]
         traces[vid].rejected = a.rejected
+        traces[vid].clipped_setpoints = a.counters["clipped_setpoints"]
     summary = summarize(
         list(traces.values()),
         scenario.t_f,

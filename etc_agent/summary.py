@@ -23,16 +23,19 @@ class Trace:
     gamma_dot: list[float] = field(default_factory=list)
     position: list[tuple[float, float, float]] = field(default_factory=list)
     e_pf: list[tuple[float, float, float]] = field(default_factory=list)
+    acc_cmd: list[tuple[float, float, float]] = field(default_factory=list)  # commanded, ENU m/s^2
     sample_times: list[float] = field(default_factory=list)
     transmissions: int = 0
     rejected: int = 0
+    clipped_setpoints: int = 0
 
-    def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf) -> None:
+    def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf, acc_cmd=(0.0, 0.0, 0.0)) -> None:
         self.t.append(t)
         self.gamma.append(gamma)
         self.gamma_dot.append(gamma_dot)
         self.position.append(tuple(map(float, position)))
         self.e_pf.append(tuple(map(float, e_pf)))
+        self.acc_cmd.append(tuple(map(float, acc_cmd)))
 
 
 def _on_grid(traces: list[Trace], grid: np.ndarray, attr: str) -> np.ndarray:
@@ -83,6 +86,7 @@ def summarize(
             min_sep = min(min_sep, float(np.min(np.linalg.norm(pos[a] - pos[b], axis=0))))
     epf_grid = np.array([np.interp(grid, tr.t, np.linalg.norm(np.array(tr.e_pf), axis=1)) for tr in traces])
     arrived = [a for a in arrivals if a is not None]
+    acc = [np.array(tr.acc_cmd).reshape(-1, 3) for tr in traces]
     return {
         "t_f": t_f,
         "arrival_s": arrivals,
@@ -96,6 +100,9 @@ def summarize(
         "max_gamma_dot_error_after_5s": after(np.abs(gdot - gamma_dot_d), 5.0, running),
         "max_path_error_m_after_5s": after(epf_grid, 5.0, running),
         "min_separation_m": min_sep,
+        "max_commanded_accel_h_ms2": float(max(np.max(np.hypot(a[:, 0], a[:, 1]), initial=0.0) for a in acc)),
+        "max_commanded_accel_v_ms2": float(max(np.max(np.abs(a[:, 2]), initial=0.0) for a in acc)),
+        "clipped_setpoints": [tr.clipped_setpoints for tr in traces],
         "dropped_packets": int(
             sum(gate_counts.get(k, 0) for k in ("dropped_inactive_edge", "dropped_loss", "dropped_late"))
         ),

@@ -133,6 +133,7 @@ class VehicleLink:
         self.kind: AutopilotKind | None = None
         self.tm = Telemetry()
         self.acks: dict[int, int] = {}
+        self.params: dict[str, float] = {}  # PARAM_VALUE answers (finite values only)
         self.statustext: deque[str] = deque(maxlen=50)
         self.counters: Counter = Counter()
         self._boot = time.monotonic()
@@ -237,6 +238,12 @@ class VehicleLink:
                 self.acks[msg.command] = msg.result
         elif mtype == "STATUSTEXT":
             self.statustext.append(msg.text)
+        elif mtype == "PARAM_VALUE":
+            name = msg.param_id.rstrip("\x00") if isinstance(msg.param_id, str) else ""
+            if name and math.isfinite(msg.param_value):
+                self.params[name] = float(msg.param_value)
+            else:
+                self.counters["bad_param"] += 1
 
     def wait(self, predicate, timeout_wall: float, what: str, every=None) -> None:
         """Poll until ``predicate()`` holds; call ``every()`` each 0.1 s (e.g. to keep setpoints
@@ -291,6 +298,23 @@ class VehicleLink:
             self.command(MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
         self.command(MAV_CMD_REQUEST_MESSAGE, 49)  # GPS_GLOBAL_ORIGIN
         self.command(MAV_CMD_REQUEST_MESSAGE, 242)  # HOME_POSITION
+
+    def read_params(self, names: tuple[str, ...], timeout_wall: float, tries: int = 3) -> dict[str, float]:
+        """PARAM_REQUEST_READ (by name, index -1) for each of ``names``, re-asked up to ``tries`` times;
+        returns the values that came back as PARAM_VALUE within ``timeout_wall`` (a name the autopilot
+        does not have is simply absent)."""
+        deadline = time.monotonic() + timeout_wall
+        for _ in range(tries):
+            for name in names:
+                if name not in self.params:
+                    self.conn.mav.param_request_read_send(
+                        self.target_system, MAV_COMP_ID_AUTOPILOT1, name.encode(), -1
+                    )
+            t_try = min(deadline, time.monotonic() + timeout_wall / tries)
+            while time.monotonic() < t_try and not all(n in self.params for n in names):
+                self.poll()
+                time.sleep(0.005)
+        return {n: self.params[n] for n in names if n in self.params}
 
     def set_mode(self, params: tuple[float, float, float]) -> int:
         return self.command(MAV_CMD_DO_SET_MODE, *params)

@@ -7,6 +7,7 @@ collected and reported together, so nothing starts flying with a bad file.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from collections.abc import Callable
@@ -89,6 +90,27 @@ class VehicleSpec:
 
 
 @dataclass(frozen=True)
+class LimitsSpec:
+    """The ``[limits]`` table: what the vehicles may be commanded (SI units) and where they may fly.
+
+    The kinematic part (speed_h .. accel_down) bounds every setpoint the agent sends (the autopilot's
+    own limits, read at connect, may tighten it); ``max_distance_m`` and ``max_height_m`` bound how far
+    from its vehicle's home, and how high above it, a mission may ask a vehicle to fly (checked before
+    arming); ``min_separation_m`` is the distance the vehicles keep while they fly to their ready points.
+    """
+
+    speed_h: float = 12.0
+    climb: float = 2.5
+    descent: float = 1.5
+    accel_h: float = 4.0
+    accel_up: float = 4.0
+    accel_down: float = 4.0
+    max_distance_m: float = 1000.0
+    max_height_m: float = 120.0
+    min_separation_m: float = 10.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     fleet: str
@@ -100,6 +122,7 @@ class Scenario:
     wind: WindSpec
     vehicles: tuple[VehicleSpec, ...]
     path: str = "<memory>"
+    limits: LimitsSpec = LimitsSpec()
 
     @property
     def n(self) -> int:
@@ -239,7 +262,9 @@ def _schedule(c: _Checker, topo: dict, n: int) -> Schedule | None:
 def parse_scenario(doc: dict, path: str = "<memory>") -> Scenario:
     """Validate a parsed TOML document and build the :class:`Scenario` (raises :class:`ScenarioError`)."""
     c = _Checker()
-    c.unknown(doc, {"format", "mission", "coordination", "topology", "network", "wind", "vehicles"}, "")
+    c.unknown(
+        doc, {"format", "mission", "coordination", "topology", "network", "wind", "vehicles", "limits"}, ""
+    )
     if doc.get("format", FORMAT) != FORMAT:
         c.bad("format", doc.get("format"), f"this build reads format {FORMAT}")
     mission = c.table(doc, "mission", "mission")
@@ -371,6 +396,13 @@ def parse_scenario(doc: dict, path: str = "<memory>") -> Scenario:
         tseed,
         tuple(gusts),
     )
+    lim = c.table(doc, "limits", "limits", required=False)
+    defaults = LimitsSpec()
+    names = [f.name for f in dataclasses.fields(LimitsSpec)]
+    c.unknown(lim, set(names), "limits")
+    limits = LimitsSpec(
+        *(c.number(lim, k, "limits", getattr(defaults, k), pos, "a limit > 0 (m, m/s, m/s^2)") for k in names)
+    )
     if c.problems:
         raise ScenarioError(path, c.problems)
     assert schedule is not None
@@ -385,6 +417,7 @@ def parse_scenario(doc: dict, path: str = "<memory>") -> Scenario:
         wind=wind_spec,
         vehicles=tuple(vehicles),
         path=path,
+        limits=limits,
     )
 
 

@@ -40,7 +40,7 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
     return {
         "SYSID_THISMAV": Param(sysid, MAV_PARAM_TYPE_INT16, 1, 255),
         "GUID_TIMEOUT": Param(3.0, MAV_PARAM_TYPE_REAL32, 0.1, 5.0),
-        "WPNAV_SPEED": Param(500.0, MAV_PARAM_TYPE_REAL32, 10.0, 2000.0),
+        "WPNAV_SPEED": Param(1000.0, MAV_PARAM_TYPE_REAL32, 10.0, 2000.0),
         "WPNAV_SPEED_UP": Param(250.0, MAV_PARAM_TYPE_REAL32, 10.0, 1000.0),
         "WPNAV_SPEED_DN": Param(150.0, MAV_PARAM_TYPE_REAL32, 10.0, 500.0),
         "WPNAV_ACCEL": Param(250.0, MAV_PARAM_TYPE_REAL32, 50.0, 500.0),

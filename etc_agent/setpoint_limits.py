@@ -1,0 +1,140 @@
+"""Setpoints a real autopilot can fly: the kinematic limits the agent commands within, and the bound.
+
+The agent's setpoint along the desired path at virtual time gamma is (chain rule)
+
+    p = pd(gamma),   v = pd'(gamma) gamma',   a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''_ff
+
+where ``gamma''_ff`` is the part of the law's gamma'' that is fed forward (:func:`feedforward_gdd`).
+Before it reaches the autopilot, the velocity and the acceleration are bounded by :class:`Limits`
+(:func:`bound`): the horizontal part scaled down to its norm limit (direction kept), the vertical part
+clamped to its climb / descent limits.
+
+Limits come from two places and the tighter one holds (:meth:`Limits.tighter`): the scenario's
+``[limits]`` table (the vehicle class the mission was planned for) and, for a connected autopilot, its
+own parameters read at connect (:func:`limits_from_params`):
+
+* ArduCopter (GUIDED shapes its targets with the waypoint navigation limits): WPNAV_SPEED,
+  WPNAV_SPEED_UP, WPNAV_SPEED_DN (cm/s), WPNAV_ACCEL, WPNAV_ACCEL_Z (cm/s^2), and the lean-angle limit
+  ANGLE_MAX (centidegrees), which caps the horizontal acceleration at ``g tan(ANGLE_MAX)``;
+* PX4 (OFFBOARD): MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN (m/s), MPC_ACC_HOR,
+  MPC_ACC_UP_MAX, MPC_ACC_DOWN_MAX (m/s^2) and MPC_TILTMAX_AIR (degrees).
+
+A parameter the autopilot does not answer leaves that limit to the scenario.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+
+G = 9.80665
+
+#: What the agent feeds forward of the law's gamma'' (see :func:`feedforward_gdd`).
+FEEDFORWARD_MODES = ("pace", "full", "none")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Kinematic limits in SI units (m/s, m/s^2); ``inf`` means unbounded."""
+
+    speed_h: float = math.inf
+    climb: float = math.inf
+    descent: float = math.inf
+    accel_h: float = math.inf
+    accel_up: float = math.inf
+    accel_down: float = math.inf
+
+    def tighter(self, other: Limits) -> Limits:
+        """Each limit the smaller of the two."""
+        return Limits(*(min(getattr(self, f.name), getattr(other, f.name)) for f in fields(self)))
+
+    def as_dict(self) -> dict[str, float | None]:
+        return {f.name: (None if math.isinf(v := getattr(self, f.name)) else v) for f in fields(self)}
+
+
+#: ArduCopter parameter -> (Limits field, factor to SI); ANGLE_MAX is handled apart.
+ARDUCOPTER_PARAMS = {
+    "WPNAV_SPEED": ("speed_h", 0.01),
+    "WPNAV_SPEED_UP": ("climb", 0.01),
+    "WPNAV_SPEED_DN": ("descent", 0.01),
+    "WPNAV_ACCEL": ("accel_h", 0.01),
+    "WPNAV_ACCEL_Z": ("accel_up", 0.01),
+}
+PX4_PARAMS = {
+    "MPC_XY_VEL_MAX": ("speed_h", 1.0),
+    "MPC_Z_VEL_MAX_UP": ("climb", 1.0),
+    "MPC_Z_VEL_MAX_DN": ("descent", 1.0),
+    "MPC_ACC_HOR": ("accel_h", 1.0),
+    "MPC_ACC_UP_MAX": ("accel_up", 1.0),
+    "MPC_ACC_DOWN_MAX": ("accel_down", 1.0),
+}
+TILT_PARAM = {"ardupilot": ("ANGLE_MAX", 0.01), "px4": ("MPC_TILTMAX_AIR", 1.0)}  # -> degrees
+
+
+def param_names(autopilot: str) -> tuple[str, ...]:
+    """The parameters :func:`limits_from_params` reads for an autopilot kind ("ardupilot" | "px4")."""
+    table = ARDUCOPTER_PARAMS if autopilot == "ardupilot" else PX4_PARAMS
+    return (*table, TILT_PARAM[autopilot][0])
+
+
+def limits_from_params(autopilot: str, params: Mapping[str, float]) -> Limits:
+    """The limits an autopilot's parameters impose (see the module doc); missing or non-positive
+    values impose nothing.  ArduCopter's WPNAV_ACCEL_Z bounds both vertical directions."""
+    table = ARDUCOPTER_PARAMS if autopilot == "ardupilot" else PX4_PARAMS
+    got: dict[str, float] = {}
+    for name, (field, factor) in table.items():
+        v = params.get(name)
+        if v is not None and math.isfinite(v) and v > 0:
+            got[field] = v * factor
+    if autopilot == "ardupilot" and "accel_up" in got:
+        got["accel_down"] = got["accel_up"]
+    tilt_name, factor = TILT_PARAM[autopilot]
+    tilt = params.get(tilt_name)
+    if tilt is not None and math.isfinite(tilt) and 0 < tilt * factor < 90:
+        lean = G * math.tan(math.radians(tilt * factor))
+        got["accel_h"] = min(got.get("accel_h", math.inf), lean)
+    return replace(Limits(), **got)
+
+
+def feedforward_gdd(mode: str, gamma_ddot: float, alpha: float) -> float:
+    """The part of gamma'' (eq. dyn1) fed forward into the acceleration setpoint.
+
+    * ``pace`` (default): ``gamma'' - alpha``, the pace and coordination terms
+      ``-b (gamma' - gd') - a sum (gamma - ghat_j)`` without the path-following coupling.  ``alpha``
+      is a function of the vehicle's own tracking error: fed forward, a vehicle that lags its setpoint
+      brakes gamma, the braking is commanded as an acceleration, the vehicle lags more, and the loop
+      closes through the autopilot's position controller (measured on real ArduCopter: the fleet breaks
+      up).  ``alpha`` still acts on gamma, hence on the commanded position and velocity.
+    * ``full``: the law's gamma'' as it is (the earlier behaviour, kept for comparison).
+    * ``none``: nothing (the acceleration setpoint is the path's curvature term only).
+    """
+    if mode == "pace":
+        return gamma_ddot - alpha
+    if mode == "full":
+        return gamma_ddot
+    if mode == "none":
+        return 0.0
+    raise ValueError(f"feed-forward {mode!r}: expected one of {', '.join(FEEDFORWARD_MODES)}")
+
+
+def _bound_vector(x, limit_h: float, up: float, down: float) -> tuple[tuple[float, float, float], bool]:
+    """ENU vector with its horizontal norm <= limit_h and -down <= z <= up; True if it changed."""
+    e, n, u = float(x[0]), float(x[1]), float(x[2])
+    clipped = False
+    h = math.hypot(e, n)
+    if h > limit_h:
+        s = limit_h / h
+        e, n, clipped = e * s, n * s, True
+    if u > up:
+        u, clipped = up, True
+    elif u < -down:
+        u, clipped = -down, True
+    return (e, n, u), clipped
+
+
+def bound(vel, acc, limits: Limits) -> tuple[tuple[float, ...], tuple[float, ...], bool]:
+    """The velocity and acceleration setpoints (ENU) within ``limits``; True if either was clipped."""
+    v, cv = _bound_vector(vel, limits.speed_h, limits.climb, limits.descent)
+    a, ca = _bound_vector(acc, limits.accel_h, limits.accel_up, limits.accel_down)
+    return v, a, cv or ca
