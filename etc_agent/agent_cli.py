@@ -69,6 +69,7 @@ from etc_agent.peer_link import PeerLink
 from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
+from network.cli_args import CliParser, Triple, nonneg, positive
 from network.geo import LocalFrame
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, load_scenario
@@ -83,28 +84,8 @@ class AgentError(RuntimeError):
     """A failure the agent reports in one line and exits non-zero for."""
 
 
-def _triple(text: str) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 3 or not all(np.isfinite(vals)):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected LAT,LON,ALT (three numbers)")
-    return vals  # type: ignore[return-value]
-
-
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (np.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
-    return v
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="etc-agent", description="One UAV's event-triggered coordination agent.")
+    p = CliParser(prog="etc-agent", description="One UAV's event-triggered coordination agent.")
     p.add_argument("--scenario", required=True, help="scenario file (TOML)")
     p.add_argument("--id", type=int, required=True, help="this vehicle's id in the scenario")
     p.add_argument("--mavlink", required=True, help="tcp:HOST:PORT, udpin:HOST:PORT or serial:DEV:BAUD")
@@ -116,22 +97,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--allow-non-loopback", action="store_true", help="allow a zenoh endpoint on another host")
     p.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ (continuous baseline)")
-    p.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
+    p.add_argument("--speedup", type=positive, default=1.0, help="mission seconds per wall second")
     p.add_argument(
         "--rate",
-        type=_positive,
+        type=positive,
         default=AGENT_RATE_HZ,
         help="loop rate in mission Hz (at least a periodic comm rate)",
     )
     p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
-    p.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
+    p.add_argument(
+        "--origin",
+        type=Triple("LAT,LON,ALT"),
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="override the scenario's geodetic origin",
+    )
     p.add_argument("--log", default=".", help="directory for agent_<id>.jsonl")
-    p.add_argument("--ready-tol", type=_positive, default=0.5, help="metres from the ready point to be ready")
-    p.add_argument("--start-timeout", type=_positive, default=600.0, help="mission s to wait for the start")
-    p.add_argument("--link-timeout", type=_positive, default=1.0, help="mission s of silence = link lost")
+    p.add_argument("--ready-tol", type=positive, default=0.5, help="metres from the ready point to be ready")
+    p.add_argument("--start-timeout", type=positive, default=600.0, help="mission s to wait for the start")
+    p.add_argument("--link-timeout", type=positive, default=1.0, help="mission s of silence = link lost")
     p.add_argument(
         "--refresh",
-        type=_nonneg,
+        type=nonneg,
         default=0.0,
         help="robust mode: resend the latest sample every S s (0 = off)",
     )
@@ -142,7 +129,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key-file", type=Path, help="MAVLink 2 signing key of the vehicle link")
     p.add_argument(
         "--clock-max-offset",
-        type=_positive,
+        type=positive,
         default=None,
         metavar="S",
         help="refuse to fly when the announcement's clock offset exceeds S wall seconds",
@@ -154,16 +141,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--dry-run", action="store_true", help="connect, check and plan; never change mode or arm (exit 0/1)"
     )
     return p
-
-
-def _nonneg(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not (np.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number >= 0")
-    return v
 
 
 class Agent:

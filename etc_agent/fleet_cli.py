@@ -20,41 +20,47 @@ import json
 import sys
 from pathlib import Path
 
-from etc_agent.agent_cli import _nonneg, _positive, _triple
 from etc_agent.fleet import FleetOptions, run_fleet
 from etc_agent.operator_cli import add_operator_commands, run_operator
 from etc_agent.trigger import parse_comm
 from network.auth import FleetSecret
+from network.cli_args import CliParser, Triple, nonneg, positive
 from network.scenario import ScenarioError, load_scenario
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="etc-fleet", description="Event-triggered coordinated fleet.")
+    p = CliParser(prog="etc-fleet", description="Event-triggered coordinated fleet.")
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="fly a scenario")
     r.add_argument("scenario")
-    r.add_argument("--speedup", type=_positive, default=1.0, help="mission seconds per wall second")
+    r.add_argument("--speedup", type=positive, default=1.0, help="mission seconds per wall second")
     r.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ")
     r.add_argument("--inprocess", action="store_true", help="same cores, one process, virtual clock")
     r.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>-<time>-<pid>)")
     r.add_argument("--vehicles", choices=("bundled", "external"), default="bundled")
     r.add_argument("--vehicle-urls", default=None, help="MAVLink URLs, comma-separated, in vehicle id order")
-    r.add_argument("--origin", type=_triple, default=None, help="override the scenario's geodetic origin")
+    r.add_argument(
+        "--origin",
+        type=Triple("LAT,LON,ALT"),
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="override the scenario's geodetic origin",
+    )
     r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
-    r.add_argument("--threshold", type=_positive, default=None, metavar="C1", help="override threshold c1")
+    r.add_argument("--threshold", type=positive, default=None, metavar="C1", help="override threshold c1")
     r.add_argument("--margin", type=float, default=2.0, help="mission seconds flown after t_f")
     r.add_argument("--ekf-delay", type=float, default=2.0, help="bundled SITL: simulated s until armable")
     r.add_argument(
         "--refresh",
-        type=_nonneg,
+        type=nonneg,
         default=0.0,
         help="robust mode: resend the latest sample every S s (0 = off)",
     )
     r.add_argument("--restart-agents", action="store_true", help="restart a crashed agent (it rejoins)")
     r.add_argument("--restart-gate", action="store_true", help="restart a crashed gate on the same endpoint")
     r.add_argument(
-        "--ready-timeout", type=_positive, default=180.0, help="mission s for every agent to report ready"
+        "--ready-timeout", type=positive, default=180.0, help="mission s for every agent to report ready"
     )
     r.add_argument(
         "--fleet-key-file",

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from network import digraph_theory as dt
+from network.cli_args import nonneg, positive
 from network.scenario import ScenarioError, load_scenario
 from network.schedule import PeriodicSchedule, Schedule, TimedSchedule
 
@@ -167,35 +168,15 @@ def _finite(x: Any) -> Any:
     return x
 
 
-def _positive(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-    return v
-
-
-def _nonneg(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from exc
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return v
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="etc-topology", description=__doc__.splitlines()[0])
     p.add_argument("scenario", help="scenario file (TOML)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--T", type=_positive, default=None, help="window T (s); default the period / qos")
-    p.add_argument("--delta", type=_positive, default=None, help="delta (s); default the largest at T")
-    p.add_argument("--u-bar", type=_positive, default=None, help="bound on |u_i| (e.g. a measured sup)")
-    p.add_argument("--gamma-spread", type=_nonneg, default=0.0, help="assumed max |gamma_i - gamma_j| (s)")
-    p.add_argument("--rho", type=_nonneg, default=None, help="bound on |e_PF| (m); default max |offset|")
+    p.add_argument("--T", type=positive, default=None, help="window T (s); default the period / qos")
+    p.add_argument("--delta", type=positive, default=None, help="delta (s); default the largest at T")
+    p.add_argument("--u-bar", type=positive, default=None, help="bound on |u_i| (e.g. a measured sup)")
+    p.add_argument("--gamma-spread", type=nonneg, default=0.0, help="assumed max |gamma_i - gamma_j| (s)")
+    p.add_argument("--rho", type=nonneg, default=None, help="bound on |e_PF| (m); default max |offset|")
     args = p.parse_args(argv)
     try:
         sc = load_scenario(args.scenario)

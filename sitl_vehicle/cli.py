@@ -29,6 +29,7 @@ import time
 import numpy as np
 
 from network.auth import read_key_file
+from network.cli_args import CliParser, Triple
 from network.geo import enu_to_geodetic
 from sitl_vehicle.autopilot import Autopilot, AutopilotConfig, FlightStack
 from sitl_vehicle.controller import ControllerLimits
@@ -42,16 +43,8 @@ from sitl_vehicle.wind import WindModel
 DEFAULT_HOMES = {"ardupilot": (-35.363261, 149.165230, 584.0), "px4": (47.397742, 8.545594, 488.0)}
 
 
-def _triple(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    vals = tuple(float(p) for p in parts)
-    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers A,B,C, got {text!r}")
-    return vals  # type: ignore[return-value]
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="sitl-vehicle", description=__doc__.split("\n\n")[0])
+    p = CliParser(prog="sitl-vehicle", description=__doc__.split("\n\n")[0])
     p.add_argument("--instance", "-I", type=int, default=0, help="instance I: TCP port 5760+10*I, sysid I+1")
     p.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
@@ -66,11 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="a file that will hold the epoch (written by etc-fleet run when it announces the start)",
     )
-    p.add_argument("--home", type=_triple, default=None, metavar="LAT,LON,ALT")
+    p.add_argument("--home", type=Triple("LAT,LON,ALT"), default=None, metavar="LAT,LON,ALT")
     p.add_argument(
-        "--home-enu", type=_triple, default=None, metavar="E,N,U", help="home relative to --origin"
+        "--home-enu", type=Triple("E,N,U"), default=None, metavar="E,N,U", help="home relative to --origin"
     )
-    p.add_argument("--origin", type=_triple, default=None, metavar="LAT,LON,ALT", help="origin of --home-enu")
+    p.add_argument(
+        "--origin",
+        type=Triple("LAT,LON,ALT"),
+        default=None,
+        metavar="LAT,LON,ALT",
+        help="origin of --home-enu",
+    )
     p.add_argument("--scenario", default=None, help="scenario TOML (home, sysid and wind of vehicle --id)")
     p.add_argument("--id", type=int, default=None, help="vehicle id in --scenario")
     p.add_argument("--ekf-delay", type=float, default=5.0, help="simulated s until arming is possible")
