@@ -350,7 +350,7 @@ def to_agent_argv(d: Deployment) -> list[str]:
         str(a.log_dir),
     ]
     if a.origin is not None:
-        argv += ["--origin", ",".join(repr(x) for x in a.origin)]
+        argv.append("--origin=" + ",".join(repr(x) for x in a.origin))  # "=": a latitude may be < 0
     if d.clock.max_offset_s is not None:
         argv += ["--clock-max-offset", repr(d.clock.max_offset_s), "--clock-source", d.clock.source]
     if s.fleet_key_file is not None:

@@ -336,7 +336,7 @@ class Fleet:
                 repr(o.margin),
             ]
             if o.origin is not None:
-                argv += ["--origin", ",".join(repr(x) for x in o.origin)]
+                argv.append("--origin=" + ",".join(repr(x) for x in o.origin))  # "=": a latitude may be < 0
             if o.refresh > 0:
                 argv += ["--refresh", repr(o.refresh)]
             argv += self.key_args()
