@@ -65,8 +65,10 @@ from etc_agent.deploy import (
     dry_run_plan,
     preflight_report,
 )
+from etc_agent.mission_area import area_problems
 from etc_agent.peer_link import PeerLink
 from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
+from etc_agent.setpoint_limits import limits_from_params, param_names
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
 from network.cli_args import CliParser, Triple, nonneg, positive
@@ -75,6 +77,8 @@ from network.mission import MissionAnnouncement
 from network.scenario import Scenario, load_scenario
 from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
 
+#: Mission seconds after t_f an agent keeps flying, waiting for its vehicle to cross the arrival plane.
+ARRIVAL_TIMEOUT_S = 30.0
 MAV_RESULT_ACCEPTED = 0
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
@@ -105,6 +109,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="loop rate in mission Hz (at least a periodic comm rate)",
     )
     p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
+    p.add_argument(
+        "--arrival-timeout",
+        type=positive,
+        default=ARRIVAL_TIMEOUT_S,
+        help="mission s after t_f to wait for the vehicle to cross the arrival plane (then exit)",
+    )
     p.add_argument(
         "--origin",
         type=Triple("LAT,LON,ALT"),
@@ -177,9 +187,21 @@ class Agent:
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
+        self.read_limits(veh)
+
+    def read_limits(self, veh: VehicleLink) -> None:
+        """Bound the setpoints by the autopilot's own limits too (:mod:`etc_agent.setpoint_limits`)."""
+        got = veh.read_params(param_names(veh.kind.name), self.wall(5.0))
+        self.core.tighten_limits(limits_from_params(veh.kind.name, got))
+        self.info("setpoint limits", autopilot_params=got, limits=self.core.limits.as_dict())
 
     def preflight(self, veh: VehicleLink) -> None:
         self.connect(veh)
+        problems = area_problems(
+            self.frame.origin_enu, self.core.runup.ready_point, self.core.path, self.sc.t_f, self.sc.limits
+        )
+        if problems:
+            raise AgentError("refusing to arm: " + "; ".join(problems))
         kind = veh.kind
         here = veh.tm.pos_ned.copy()
 
@@ -284,6 +306,7 @@ class Agent:
         )
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
+        self.read_limits(veh)
         if not (veh.tm.armed and veh.in_guided()):
             raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
 
@@ -366,6 +389,9 @@ class Agent:
         core, frame, log = self.core, self.frame, self.log
         period = loop_period_s(core.coord.cfg.trigger, self.args.rate)
         t_stop = self.sc.t_f + self.args.margin
+        t_give_up = self.sc.t_f + max(self.args.margin, self.args.arrival_timeout)
+        arrival_point, arrival_normal = core.path(self.sc.t_f), core.vel_path(self.sc.t_f)
+        crossed = False
         link_lost = False
         reported = "ready"
         self.info("start announced", epoch=m.epoch, speedup=m.speedup)
@@ -402,7 +428,15 @@ class Agent:
                 if state != reported:
                     peer.report(state, tuple(float(x) for x in pos))
                     reported = state
-            if now >= t_stop:
+            crossed = crossed or now >= 0.0 and float((pos - arrival_point) @ arrival_normal) >= -1e-3
+            if now >= t_stop and crossed:
+                break
+            if now >= t_give_up:
+                self.info(
+                    f"not across the arrival plane {self.args.arrival_timeout:.0f} mission s after t_f: "
+                    "giving up",
+                    pos=[float(x) for x in pos],
+                )
                 break
             if peer.aborted() is not None:
                 self.info(f"aborted by the fleet: {peer.aborted().reason}")
@@ -421,6 +455,7 @@ class Agent:
             detail=detail,
             samples=self.core.counters["samples"],
             transmissions=self.core.counters["transmissions"],
+            clipped_setpoints=self.core.counters["clipped_setpoints"],
             rejected=self.core.rejected,
             peer=counts,
         )

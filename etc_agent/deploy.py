@@ -68,6 +68,7 @@ from pathlib import Path
 import numpy as np
 
 from etc_agent.agent_core import AgentCore
+from etc_agent.mission_area import area_problems
 from etc_agent.trigger import parse_comm
 from etc_agent.vehicle_link import Telemetry, mavlink_url
 from network.auth import FleetSecret, KeyFileError, client_auth, read_key_file
@@ -506,6 +507,11 @@ def preflight_report(
             if far
             else None,
         )
+        if not far:
+            area = area_problems(
+                frame.origin_enu, core.runup.ready_point, core.path, scenario.t_f, scenario.limits
+            )
+            check("mission within reach of home", "; ".join(area) or None)
         if fresh and not far:
             here = frame.position_to_enu(tm.pos_ned)
             transit = float(np.linalg.norm(core.runup.ready_point - here))

@@ -43,6 +43,7 @@ from pathlib import Path
 
 import tomli_w
 
+from etc_agent.agent_cli import ARRIVAL_TIMEOUT_S
 from etc_agent.agent_core import AgentCore
 from etc_agent.agent_log import AgentLog, read_records, read_trace
 from etc_agent.inprocess import run_inprocess, sitl_vehicles
@@ -406,7 +407,7 @@ class Fleet:
                     mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))
                     break
                 now = clock.now()
-                if now > t_end + self.wall(10.0) * o.speedup:
+                if now > max(t_end, sc.t_f + ARRIVAL_TIMEOUT_S) + 10.0:
                     self.failures.append(f"agents still running {now - t_end:.1f} mission s after the end")
                     break
                 if o.progress and time.monotonic() >= next_print:

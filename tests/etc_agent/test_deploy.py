@@ -329,6 +329,7 @@ def test_preflight_report_names_every_check_and_leaves_out_what_cannot_be_checke
         "at rest",
         "EKF origin",
         "origin near the scenario's",
+        "mission within reach of home",
         "ready point in reach",
         "planned speed",
     ]
