@@ -403,7 +403,7 @@ class Fleet:
                         c.expected_exit = True
                 self.check_children(clock.now())
                 if self.failures:
-                    reason = "; ".join(self.failures)[:400]
+                    reason = "; ".join(self.failures)[:200]  # the announcement carries at most 200
                     mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))
                     break
                 now = clock.now()
