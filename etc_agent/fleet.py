@@ -8,6 +8,9 @@ Run folder::
     agent_<id>.jsonl    each agent's log (etc_agent/agent_log.py)
     gate/               gate_events.jsonl and status.json
     vehicle_<id>.tlog   each bundled vehicle's MAVLink telemetry log (and vehicle_<id>_status.json)
+    autopilot_<id>/     each real autopilot SITL's work folder (``vehicles`` arducopter / px4): its
+                        autopilot.log (stdout and stderr), ArduCopter's eeprom.bin and dataflash logs/,
+                        PX4's parameters, px4-rc/ (its px4-rc.params) and ULog log/
     epoch               the announced epoch, read by the bundled vehicles (scenario wind in mission time)
     logs/<process>.log  each process's stdout and stderr
     summary.json        the figures (etc_agent/summary.py), plus mode, comm, speedup, mission_wall_s, failures
@@ -16,6 +19,13 @@ Run folder::
 Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
 (then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C / SIGTERM
 (the summary then records ``interrupted``).
+
+Vehicles (``vehicles``): ``bundled`` starts one ``sitl-vehicle`` per vehicle; ``external`` flies the URLs
+given (``vehicle_urls``, else the scenario's ``mavlink``); ``arducopter`` / ``px4`` start one real
+autopilot SITL instance per vehicle (:mod:`etc_agent.autopilot_sitl`: free instance numbers, MAVLink system
+id = vehicle id, booted at the fleet's origin, ``origin`` or the scenario's) and then fly them exactly as
+external vehicles.  They are children like the others (a crash is a failure, they are stopped by pid);
+run.json records each one's kind, instance, folder, URL and pid.
 
 Supervision (``restart_agents`` / ``restart_gate``): an agent that dies during the mission is started
 again with the same arguments plus ``--rejoin`` (it resumes from its vehicle's state and appends to the
@@ -43,6 +53,7 @@ from pathlib import Path
 
 import tomli_w
 
+from etc_agent import autopilot_sitl
 from etc_agent.agent_cli import ARRIVAL_TIMEOUT_S
 from etc_agent.agent_core import AgentCore
 from etc_agent.agent_log import AgentLog, read_records, read_trace
@@ -55,6 +66,7 @@ from network.scenario import Scenario, parse_scenario
 from network.zenoh_config import ZenohSettings, free_tcp_port
 
 PR_SET_PDEATHSIG = 1
+VEHICLES = ("bundled", "external", *autopilot_sitl.KINDS)
 EPOCH_FILE = "epoch"  # the announced epoch, for the bundled SITL vehicles (sitl-vehicle --epoch-file)
 
 
@@ -88,6 +100,18 @@ class FleetOptions:
     restart_gate: bool = False
     max_restarts: int = 3  # per process
     fleet_key_file: Path | None = None  # the fleet key: gate, agents and the launcher's own session
+    vehicles: str = "bundled"  # bundled | external | arducopter | px4 (vehicle_urls given: external)
+    arducopter_bin: Path | None = None  # vehicles arducopter: the arducopter SITL binary
+    arducopter_defaults: Path | None = None  # its parameter defaults (None: copter.parm beside the binary)
+    px4_dir: Path | None = None  # vehicles px4: the folder holding bin/px4 and etc/
+
+    def __post_init__(self) -> None:
+        if self.vehicles not in VEHICLES:
+            raise ValueError(f"vehicles {self.vehicles!r}: expected one of {', '.join(VEHICLES)}")
+        if self.vehicles in autopilot_sitl.KINDS and (self.vehicle_urls is not None or self.inprocess):
+            raise ValueError(
+                f"vehicles {self.vehicles} starts its own autopilots: no vehicle_urls, no inprocess"
+            )
 
 
 @dataclass
@@ -151,6 +175,7 @@ class Fleet:
         self.failures: list[str] = []
         self.endpoint = ""
         self.urls: dict[int, str] = {}
+        self.autopilots: dict[int, autopilot_sitl.SitlProcess] = {}
         self.restarts: list[dict] = []
         self.mission: MissionAnnouncement | None = None
         self.secret = FleetSecret.load(opts.fleet_key_file)  # KeyFileError before anything starts
@@ -252,6 +277,8 @@ class Fleet:
             except subprocess.TimeoutExpired:
                 os.killpg(c.pid, signal.SIGKILL)
                 c.proc.wait()
+        for sp in self.autopilots.values():  # once ended: PX4's socket file, the instance locks
+            autopilot_sitl.cleanup(sp)
 
     # -- the run ------------------------------------------------------------------------------------
     def launch(self) -> None:
@@ -278,7 +305,9 @@ class Fleet:
             ],
         )
         self.wait_line(gate, "READY", 30.0)
-        if o.vehicle_urls is None:
+        if o.vehicles in autopilot_sitl.KINDS:
+            self.start_autopilots()
+        elif o.vehicle_urls is None and o.vehicles == "bundled":
             vehicles = {}
             for v in sc.vehicles:
                 vehicles[v.id] = self.start(
@@ -344,6 +373,47 @@ class Fleet:
             self.start(f"agent_{v.id}", argv)
         self.write_run_json()
 
+    def start_autopilots(self) -> None:
+        """One real autopilot SITL instance per vehicle (module docstring), registered as a child; waits
+        until each listens and takes its URL."""
+        o, sc, kind = self.opts, self.sc, self.opts.vehicles
+        path = o.arducopter_bin if kind == autopilot_sitl.ARDUCOPTER else o.px4_dir
+        defaults = o.arducopter_defaults if kind == autopilot_sitl.ARDUCOPTER else None
+        problem = autopilot_sitl.check_install(kind, path, defaults)
+        if problem is not None:
+            raise FleetError(problem)
+        home = o.origin or sc.origin
+        try:
+            locks = autopilot_sitl.reserve_instances(kind, sc.n)
+        except autopilot_sitl.SitlError as exc:
+            raise FleetError(str(exc)) from None
+        try:
+            for v, lock in zip(sc.vehicles, locks, strict=True):
+                inst = autopilot_sitl.SitlInstance(
+                    kind,
+                    lock.instance,
+                    v.id,
+                    o.speedup,
+                    home,
+                    (self.out / f"autopilot_{v.id}").resolve(),
+                    binary=path if kind == autopilot_sitl.ARDUCOPTER else None,
+                    defaults=defaults,
+                    px4_dir=path if kind == autopilot_sitl.PX4 else None,
+                )
+                sp = autopilot_sitl.start(inst, lock)
+                self.autopilots[v.id] = sp
+                self.children.append(Child(f"autopilot_{v.id}", sp.proc, sp.log, argv=sp.spec.argv))
+        finally:
+            for lock in locks:  # the ones not started (stop_all releases the others once they ended)
+                if not any(sp.lock is lock for sp in self.autopilots.values()):
+                    lock.release()
+        for vid, sp in self.autopilots.items():
+            try:
+                autopilot_sitl.wait_listening(sp, 30.0)
+            except autopilot_sitl.SitlError as exc:
+                raise FleetError(str(exc)) from None
+            self.urls[vid] = sp.spec.url
+
     def key_args(self) -> list[str]:
         """``--fleet-key-file PATH`` for the gate and the agents, when the fleet has a key."""
         k = self.opts.fleet_key_file
@@ -358,6 +428,20 @@ class Fleet:
             "comm": self.opts.comm,
             "refresh_s": self.opts.refresh,
             "vehicles": [{"id": vid, "mavlink": url} for vid, url in sorted(self.urls.items())],
+            "autopilots": [
+                {
+                    "id": vid,
+                    "kind": sp.instance.kind,
+                    "instance": sp.instance.instance,
+                    "sysid": sp.instance.sysid,
+                    "home": list(sp.instance.home),
+                    "folder": str(sp.spec.cwd),
+                    "mavlink": sp.spec.url,
+                    "pid": sp.pid,
+                    "log": str(sp.log),
+                }
+                for vid, sp in sorted(self.autopilots.items())
+            ],
             "pids": {c.name: c.pid for c in self.children},
             "launcher_pid": os.getpid(),
         }

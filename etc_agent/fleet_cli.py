@@ -1,7 +1,8 @@
 """``etc-fleet``: run a fleet, redraw a run's figures.
 
 etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--out DIR]
-              [--vehicles bundled|external --vehicle-urls URL,URL,...] [--origin LAT,LON,ALT]
+              [--vehicles bundled|external|arducopter|px4] [--vehicle-urls URL,URL,...]
+              [--arducopter-bin PATH] [--arducopter-defaults PATH] [--px4-dir PATH] [--origin LAT,LON,ALT]
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
               [--fleet-key-file PATH]
@@ -11,16 +12,24 @@ etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [
 etc-fleet host   DEPLOY.toml            (what this host's deployment file lists: agent, gate or both)
 (``host``, ``status`` and ``start`` are for a fleet deployed host by host: :mod:`etc_agent.host_cli`,
 :mod:`etc_agent.operator_cli`.)
+
+``--vehicles``: ``bundled`` (default) starts the bundled SITL vehicles (``--personality``, ``--ekf-delay``);
+``external`` flies ``--vehicle-urls`` (else the scenario's ``mavlink``); ``arducopter`` / ``px4`` start one
+real autopilot SITL instance per vehicle (:mod:`etc_agent.autopilot_sitl`) from ``--arducopter-bin``
+(default: env ETC_ARDUCOPTER; ``--arducopter-defaults``, default copter.parm beside it) or ``--px4-dir``
+(default: env ETC_PX4, the folder holding bin/px4 and etc/), booted at the origin.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
-from etc_agent.fleet import FleetOptions, run_fleet
+from etc_agent import autopilot_sitl
+from etc_agent.fleet import VEHICLES, FleetOptions, run_fleet
 from etc_agent.operator_cli import add_operator_commands, run_operator
 from etc_agent.trigger import parse_comm
 from network.auth import FleetSecret
@@ -37,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ")
     r.add_argument("--inprocess", action="store_true", help="same cores, one process, virtual clock")
     r.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>-<time>-<pid>)")
-    r.add_argument("--vehicles", choices=("bundled", "external"), default="bundled")
+    r.add_argument("--vehicles", choices=VEHICLES, default="bundled", help="what the agents fly (see above)")
     r.add_argument("--vehicle-urls", default=None, help="MAVLink URLs, comma-separated, in vehicle id order")
     r.add_argument(
         "--origin",
@@ -46,7 +55,22 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LAT,LON,ALT",
         help="override the scenario's geodetic origin",
     )
-    r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
+    r.add_argument(
+        "--arducopter-bin",
+        type=Path,
+        default=None,
+        help="--vehicles arducopter: its SITL binary ($ETC_ARDUCOPTER)",
+    )
+    r.add_argument(
+        "--arducopter-defaults",
+        type=Path,
+        default=None,
+        help="ArduCopter parameter defaults (copter.parm beside it)",
+    )
+    r.add_argument(
+        "--px4-dir", type=Path, default=None, help="--vehicles px4: the folder of bin/px4 and etc/ ($ETC_PX4)"
+    )
+    r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot", help="bundled SITL")
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
     r.add_argument("--threshold", type=positive, default=None, metavar="C1", help="override threshold c1")
     r.add_argument("--margin", type=float, default=2.0, help="mission seconds flown after t_f")
@@ -111,6 +135,30 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--vehicle-urls needs --vehicles external")
     if args.inprocess and urls is not None:
         ap.error("--inprocess flies the bundled vehicle cores; it cannot fly external vehicles")
+    for flag, kind in (
+        ("arducopter_bin", "arducopter"),
+        ("arducopter_defaults", "arducopter"),
+        ("px4_dir", "px4"),
+    ):
+        if getattr(args, flag) is not None and args.vehicles != kind:
+            ap.error(f"--{flag.replace('_', '-')} needs --vehicles {kind}")
+    arducopter_bin, px4_dir = args.arducopter_bin, args.px4_dir
+    if args.vehicles in autopilot_sitl.KINDS:
+        if args.inprocess:
+            ap.error(
+                f"--inprocess flies the bundled vehicle cores; it cannot start --vehicles {args.vehicles}"
+            )
+        if args.vehicles == "arducopter":
+            env = os.environ.get("ETC_ARDUCOPTER")
+            arducopter_bin = arducopter_bin or (Path(env) if env else None)
+            install = arducopter_bin
+        else:
+            env = os.environ.get("ETC_PX4")
+            px4_dir = px4_dir or (Path(env) if env else None)
+            install = px4_dir
+        problem = autopilot_sitl.check_install(args.vehicles, install, args.arducopter_defaults)
+        if problem is not None:
+            ap.error(f"--vehicles {args.vehicles}: {problem}")
     opts = FleetOptions(
         scenario=Path(args.scenario),
         speedup=args.speedup,
@@ -131,6 +179,10 @@ def main(argv: list[str] | None = None) -> int:
         restart_gate=args.restart_gate,
         ready_timeout=args.ready_timeout,
         fleet_key_file=args.fleet_key_file,
+        vehicles=args.vehicles,
+        arducopter_bin=arducopter_bin,
+        arducopter_defaults=args.arducopter_defaults,
+        px4_dir=px4_dir,
     )
     out, summary = run_fleet(opts)
     keys = (

@@ -272,3 +272,58 @@ def test_install_checks_name_what_is_missing(tmp_path):
     assert sorted(ap.px4_commands(px4_dir)) == []
     make_exe(px4_dir / "bin" / "px4-param", 0o444)
     assert ap.px4_commands(px4_dir) == ["px4-param"]
+
+
+PAPER = str(Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml")
+
+
+def cli_error(capsys, *argv: str) -> str:
+    from etc_agent.fleet_cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["run", PAPER, *argv])
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_fleet_cli_refuses_autopilot_options_it_cannot_use(capsys, tmp_path, monkeypatch):
+    monkeypatch.delenv("ETC_ARDUCOPTER", raising=False)
+    monkeypatch.delenv("ETC_PX4", raising=False)
+    err = cli_error(capsys, "--vehicles", "arducopter")
+    assert (
+        "--vehicles arducopter: no ArduCopter SITL binary given (--arducopter-bin PATH or ETC_ARDUCOPTER)"
+        in err
+    )
+    err = cli_error(capsys, "--vehicles", "arducopter", "--arducopter-bin", str(tmp_path / "nope"))
+    assert "nope: no such file" in err
+    plain = make_exe(tmp_path / "ap" / "arducopter", 0o644)
+    monkeypatch.setenv("ETC_ARDUCOPTER", str(plain))  # the default comes from the environment
+    assert "not executable" in cli_error(capsys, "--vehicles", "arducopter")
+    assert "ETC_PX4" in cli_error(capsys, "--vehicles", "px4")
+    assert "--arducopter-bin needs --vehicles arducopter" in cli_error(
+        capsys, "--vehicles", "px4", "--arducopter-bin", str(plain)
+    )
+    assert "--px4-dir needs --vehicles px4" in cli_error(capsys, "--px4-dir", str(tmp_path))
+    assert "--vehicle-urls needs --vehicles external" in cli_error(
+        capsys, "--vehicles", "px4", "--vehicle-urls", "tcp:127.0.0.1:5760"
+    )
+    exe = make_exe(tmp_path / "ok" / "arducopter")
+    (tmp_path / "ok" / "copter.parm").write_text("")
+    err = cli_error(capsys, "--vehicles", "arducopter", "--arducopter-bin", str(exe), "--inprocess")
+    assert "--inprocess flies the bundled vehicle cores; it cannot start --vehicles arducopter" in err
+    err = cli_error(
+        capsys, "--vehicles", "arducopter", "--arducopter-bin", str(exe), "--arducopter-defaults", "x"
+    )
+    assert "parameter defaults x: no such file" in err
+
+
+def test_fleet_options_refuse_urls_or_inprocess_with_an_autopilot_kind():
+    from etc_agent.fleet import FleetOptions
+
+    with pytest.raises(ValueError, match="vehicles"):
+        FleetOptions(scenario=Path(PAPER), vehicles="gazebo")
+    with pytest.raises(ValueError, match="no vehicle_urls"):
+        FleetOptions(scenario=Path(PAPER), vehicles="px4", vehicle_urls=["udpin:127.0.0.1:14540"] * 5)
+    with pytest.raises(ValueError, match="no inprocess"):
+        FleetOptions(scenario=Path(PAPER), vehicles="arducopter", inprocess=True)
+    assert FleetOptions(scenario=Path(PAPER), vehicle_urls=["tcp:127.0.0.1:5760"] * 5).vehicles == "bundled"
