@@ -46,7 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--comm", default="etc", help="etc (default) or periodic:HZ")
     r.add_argument("--inprocess", action="store_true", help="same cores, one process, virtual clock")
     r.add_argument("--out", type=Path, default=None, help="run folder (default runs/<name>-<time>-<pid>)")
-    r.add_argument("--vehicles", choices=VEHICLES, default="bundled", help="what the agents fly (see above)")
+    r.add_argument(
+        "--vehicles",
+        choices=VEHICLES,
+        default="bundled",
+        help="what the agents fly: the bundled SITL, --vehicle-urls, or an ArduCopter / PX4 SITL per vehicle",
+    )
     r.add_argument("--vehicle-urls", default=None, help="MAVLink URLs, comma-separated, in vehicle id order")
     r.add_argument(
         "--origin",
@@ -59,16 +64,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--arducopter-bin",
         type=Path,
         default=None,
+        metavar="PATH",
         help="--vehicles arducopter: its SITL binary ($ETC_ARDUCOPTER)",
     )
     r.add_argument(
         "--arducopter-defaults",
         type=Path,
         default=None,
+        metavar="PATH",
         help="ArduCopter parameter defaults (copter.parm beside it)",
     )
     r.add_argument(
-        "--px4-dir", type=Path, default=None, help="--vehicles px4: the folder of bin/px4 and etc/ ($ETC_PX4)"
+        "--px4-dir",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="--vehicles px4: the folder of bin/px4 and etc/ ($ETC_PX4)",
     )
     r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot", help="bundled SITL")
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
