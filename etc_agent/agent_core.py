@@ -12,6 +12,7 @@ Setpoint along the desired trajectory at virtual time gamma (chain rule):
 ``p = pd(gamma)``, ``v = pd'(gamma) gamma'``, ``a = pd''(gamma) gamma'^2 + pd'(gamma) gamma''_ff``, with
 ``gamma''_ff`` the fed-forward part of the law's gamma'' and ``v``, ``a`` bounded by the vehicle's limits
 (:mod:`etc_agent.setpoint_limits`; every clipped setpoint is counted in ``counters["clipped_setpoints"]``);
+led by the vehicle's measured lag (:mod:`etc_agent.lead`: ``gamma`` above is ``gamma + tau gamma'``);
 after arrival (gamma = t_f) it holds the final point.  Before mission time 0 the agent flies the run-up
 (:mod:`etc_agent.runup`) that brings it to its initial position at the trajectory's initial velocity.
 """
@@ -27,6 +28,7 @@ from etc_agent.bezier import Bezier, stacked_derivatives
 from etc_agent.coordinator import Coordinator, CoordinatorConfig, Measurement
 from etc_agent.estimator import EstimatorModel, Pace
 from etc_agent.law import Gains
+from etc_agent.lead import SetpointLead
 from etc_agent.runup import RunUp
 from etc_agent.setpoint_limits import Limits, bound, feedforward_gdd
 from etc_agent.trigger import Trigger, parse_comm
@@ -109,9 +111,12 @@ class AgentCore:
         runup_accel: float = 2.0,
         refresh_s: float = 0.0,
         feedforward: str = "pace",
+        lead: bool = True,
     ):
         feedforward_gdd(feedforward, 0.0, 0.0)  # an unknown mode is a ValueError here, not mid-flight
         self.feedforward = feedforward
+        self.lead = SetpointLead() if lead else None
+        self._t_last: float | None = None
         self.limits = Limits(**scenario_kinematic_limits(scenario))
         self.scenario = scenario
         self.vid = vid
@@ -168,6 +173,11 @@ class AgentCore:
             return TickOutput(self.setpoint(now))
         meas = Measurement(now if t_meas is None else t_meas, tuple(position), tuple(velocity))
         res = self.coord.advance(now, meas)
+        c = self.coord
+        if self.lead is not None and self._t_last is not None and not c.arrived:
+            j = self.jet(c.gamma)
+            self.lead.update(now - self._t_last, np.asarray(position) - j[0:3], j[3:6], c.gamma_dot)
+        self._t_last = now
         out = TickOutput(self.setpoint(), samples=res.samples)
         for tx in res.transmissions:
             p = Packet(tx.sample, tx.t_send, tx.dest, tx.kind)
@@ -185,6 +195,8 @@ class AgentCore:
         g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
         if c.arrived:
             return SetpointENU(self.path(self.scenario.t_f), np.zeros(3), np.zeros(3))
+        if self.lead is not None:
+            g = min(g + self.lead.lead_s * gd, self.scenario.t_f)
         j = self.jet(g)
         v = j[3:6]
         gdd_ff = feedforward_gdd(self.feedforward, gdd, c.alpha)
