@@ -3,7 +3,7 @@
     etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--zenoh ENDPOINT ...]
               [--comm etc|periodic:HZ] [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
               [--refresh S] [--rejoin] [--fleet-key-file PATH] [--signing-key-file PATH]
-              [--clock-max-offset S [--clock-source ntp|gps|system]] [--dry-run]
+              [--clock-max-offset S [--clock-source ntp|gps|system]] [--vehicle-clock-min RATIO] [--dry-run]
 
 Flight sequence (every timeout is in mission seconds, so it holds at any speedup):
 
@@ -38,6 +38,11 @@ problems) on zenoh, and exit 0 when every check passed, else 1.  It never change
 Faults: the vehicle link silent for ``--link-timeout`` mission s is logged ("vehicle link lost") and the
 agent keeps coordinating on its last measurement without busy-waiting (the vehicle holds position on its
 setpoint timeout); "vehicle link back" when telemetry returns (pymavlink's TCP autoreconnect).
+The vehicle's clock (LOCAL_POSITION_NED ``time_boot_ms``, simulated time on a SITL) is checked against the
+mission clock (:mod:`etc_agent.vehicle_clock`): its pace is logged every ``CLOCK_LOG_S`` mission s (info
+"vehicle clock", ``ratio``), its lowest in the end record (``vehicle_clock_ratio_min``), and when it stays
+below ``--vehicle-clock-min`` (0.9; 0 = never) for 3 mission s (a simulator slower than the speedup) the
+agent holds its setpoint and fails, naming the speedup the machine holds.
 ``--rejoin`` (a restart mid-mission, by the launcher's ``--restart-agents``): skip steps 2-3 (the vehicle is
 armed and flying in GUIDED), take the start announcement that is already out, and resume from the
 vehicle's state (:mod:`etc_agent.rejoin`) with sequence numbers above the old life's.
@@ -48,6 +53,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import signal
 import sys
 import time
@@ -69,6 +75,7 @@ from etc_agent.mission_area import area_problems
 from etc_agent.peer_link import PeerLink
 from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.setpoint_limits import limits_from_params, param_names
+from etc_agent.vehicle_clock import PaceConfig, VehiclePace
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
 from network.cli_args import CliParser, Triple, nonneg, positive
@@ -79,6 +86,8 @@ from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
 
 #: Mission seconds after t_f an agent keeps flying, waiting for its vehicle to cross the arrival plane.
 ARRIVAL_TIMEOUT_S = 30.0
+#: Mission seconds between two "vehicle clock" records.
+CLOCK_LOG_S = 5.0
 MAV_RESULT_ACCEPTED = 0
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
@@ -127,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-timeout", type=positive, default=600.0, help="mission s to wait for the start")
     p.add_argument("--link-timeout", type=positive, default=1.0, help="mission s of silence = link lost")
     p.add_argument(
+        "--vehicle-clock-min",
+        type=nonneg,
+        default=PaceConfig.min_ratio,
+        metavar="RATIO",
+        help="fail when the vehicle's clock runs slower than RATIO x the mission clock (0 = never)",
+    )
+    p.add_argument(
         "--refresh",
         type=nonneg,
         default=0.0,
@@ -165,6 +181,8 @@ class Agent:
         self.log = AgentLog(Path(args.log) / f"agent_{args.id}.jsonl")
         self.frame: LocalFrame | None = None
         self.t_mission: float | None = None
+        self.pace = VehiclePace(PaceConfig(min_ratio=args.vehicle_clock_min))
+        self._next_clock_log = -float("inf")
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.args.speedup
@@ -415,6 +433,7 @@ class Agent:
             vel = frame.vector_to_enu(veh.tm.vel_ned)
             # the telemetry is as old as the time since it arrived: the coordinator extrapolates from then
             t_meas = now - (time.monotonic() - veh.tm.pos_at) * self.args.speedup
+            self.check_vehicle_clock(veh, now, t_meas)
             out = core.step(now, pos, vel, t_meas)
             sp = out.setpoint
             veh.send_setpoint(
@@ -446,6 +465,31 @@ class Agent:
             clock.sleep_until(t_next)
         veh.send_setpoint(frame.position_to_ned(core.setpoint().pos))
 
+    def check_vehicle_clock(self, veh: VehicleLink, now: float, t_meas: float) -> None:
+        """Feed the newest LOCAL_POSITION_NED's ``time_boot_ms`` (received at mission time ``t_meas``) to
+        the pace monitor; log its ratio every ``CLOCK_LOG_S`` mission s and each reset of the vehicle's
+        clock.  When the vehicle is behind: hold the current setpoint and raise AgentError."""
+        pace = self.pace
+        if veh.tm.pos_boot_ms is None:
+            return
+        resets = pace.resets
+        if not pace.step(veh.tm.pos_boot_ms / 1000.0, t_meas):
+            return
+        if pace.resets != resets:
+            self.info("vehicle clock reset (reboot or wrap): its window restarts", resets=pace.resets)
+        if pace.ratio is not None and now >= self._next_clock_log:
+            self._next_clock_log = now + CLOCK_LOG_S
+            self.log.write("info", t=now, msg="vehicle clock", ratio=pace.ratio, lowest=pace.lowest)
+        if pace.behind:
+            veh.send_setpoint(self.frame.position_to_ned(self.core.setpoint(now).pos))
+            k = self.args.speedup
+            held = math.floor(10.0 * k * pace.ratio + 1e-6) / 10.0
+            raise AgentError(
+                f"the vehicle's clock runs at {pace.ratio:.2f} x the mission clock (below "
+                f"{pace.cfg.min_ratio:g} for {pace.cfg.hold_s:g} mission s; speedup {k:g}): "
+                f"this machine holds speedup {held:.1f} for this fleet: rerun with a lower --speedup"
+            )
+
     def end(self, peer: PeerLink | None, state: str, detail: str = "") -> None:
         counts = dict(peer.counts) if peer is not None else {}
         self.log.write(
@@ -457,6 +501,8 @@ class Agent:
             transmissions=self.core.counters["transmissions"],
             clipped_setpoints=self.core.counters["clipped_setpoints"],
             rejected=self.core.rejected,
+            vehicle_clock_ratio_min=self.pace.lowest,
+            vehicle_clock_resets=self.pace.resets,
             peer=counts,
         )
         if peer is not None:

@@ -99,6 +99,8 @@ def read_records(path: str | Path) -> list[dict]:
 
 
 def read_trace(path: str | Path, vid: int) -> Trace:
+    """The trace of an agent's log; ``vehicle_clock_ratio_min`` is the lowest over the ``end`` records of
+    its lives that have one (None if none has)."""
     tr = Trace(vid)
     for r in read_records(path):
         k = r.get("k")
@@ -111,4 +113,7 @@ def read_trace(path: str | Path, vid: int) -> Trace:
         elif k == "end":
             tr.rejected = int(r.get("rejected", 0))
             tr.clipped_setpoints = int(r.get("clipped_setpoints", 0))
+            ratio, low = r.get("vehicle_clock_ratio_min"), tr.vehicle_clock_ratio_min
+            if ratio is not None and (low is None or ratio < low):
+                tr.vehicle_clock_ratio_min = float(ratio)
     return tr

@@ -28,6 +28,9 @@ class Trace:
     transmissions: int = 0
     rejected: int = 0
     clipped_setpoints: int = 0
+    #: the lowest d(vehicle time) / d(mission time) the agent measured (etc_agent.vehicle_clock); None
+    #: where unknown: in process, where the vehicle cores step on the mission clock itself
+    vehicle_clock_ratio_min: float | None = None
 
     def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf, acc_cmd=(0.0, 0.0, 0.0)) -> None:
         self.t.append(t)
@@ -103,6 +106,7 @@ def summarize(
         "max_commanded_accel_h_ms2": float(max(np.max(np.hypot(a[:, 0], a[:, 1]), initial=0.0) for a in acc)),
         "max_commanded_accel_v_ms2": float(max(np.max(np.abs(a[:, 2]), initial=0.0) for a in acc)),
         "clipped_setpoints": [tr.clipped_setpoints for tr in traces],
+        "vehicle_clock_ratio_min": [tr.vehicle_clock_ratio_min for tr in traces],
         "dropped_packets": int(
             sum(gate_counts.get(k, 0) for k in ("dropped_inactive_edge", "dropped_loss", "dropped_late"))
         ),

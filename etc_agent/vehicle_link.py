@@ -103,6 +103,7 @@ class Telemetry:
     pos_ned: np.ndarray | None = None
     vel_ned: np.ndarray | None = None
     pos_at: float = 0.0
+    pos_boot_ms: int | None = None  # LOCAL_POSITION_NED time_boot_ms: the vehicle's clock (at pos_at)
     origin: tuple[float, float, float] | None = None  # GPS_GLOBAL_ORIGIN (deg, deg, m AMSL)
     home: tuple[float, float, float] | None = None  # HOME_POSITION
     landed_state: int = 0
@@ -221,6 +222,7 @@ class VehicleLink:
                 self.tm.pos_ned = np.array(pos, dtype=float)
                 self.tm.vel_ned = np.array(vel, dtype=float)
                 self.tm.pos_at = now
+                self.tm.pos_boot_ms = int(msg.time_boot_ms)
         elif mtype in ("GPS_GLOBAL_ORIGIN", "HOME_POSITION"):
             geo = (msg.latitude * 1e-7, msg.longitude * 1e-7, msg.altitude * 1e-3)
             if abs(geo[0]) > 90.0 or abs(geo[1]) > 180.0:

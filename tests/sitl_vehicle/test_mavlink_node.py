@@ -169,6 +169,21 @@ def test_px4_streams_by_default():
     assert kinds.count("ATTITUDE") >= 15 and "SYS_STATUS" in kinds and "EXTENDED_SYS_STATE" in kinds
 
 
+def test_time_boot_ms_is_simulated_time_whatever_the_wall_clock():
+    g = Gcs()
+    for msg_id in (32, 30, 2):  # LOCAL_POSITION_NED, ATTITUDE, SYSTEM_TIME
+        g.command(511, msg_id, 20_000)
+    g.inbox()
+    t0 = g.node.stack.t
+    g.run(4.0)  # as fast as the host goes: no pacing at all
+    msgs = g.inbox()
+    for kind in ("LOCAL_POSITION_NED", "ATTITUDE", "SYSTEM_TIME"):
+        ms = [m.time_boot_ms for m in msgs if m.get_type() == kind][1:]  # the first: when enabled
+        assert len(ms) >= 198
+        assert ms[-1] - ms[0] == pytest.approx(1000.0 * (g.node.stack.t - t0), abs=30.0)
+        assert {b - a for a, b in zip(ms, ms[1:], strict=False)} <= {19, 20, 21}
+
+
 def test_garbage_and_unknown_messages_are_counted_not_raised():
     g = Gcs()
     g.node.feed(bytes(range(256)) * 4)
