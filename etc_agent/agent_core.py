@@ -169,16 +169,24 @@ class AgentCore:
         """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at mission
         time ``t_meas`` (default ``now``; the coordinator extrapolates it with the velocity).  Before
         mission time 0: the run-up, no coordination."""
+        t_m = now if t_meas is None else t_meas
         if now < 0.0:
-            return TickOutput(self.setpoint(now))
-        meas = Measurement(now if t_meas is None else t_meas, tuple(position), tuple(velocity))
-        res = self.coord.advance(now, meas)
-        c = self.coord
-        if self.lead is not None and self._t_last is not None and not c.arrived:
-            j = self.jet(c.gamma)
-            self.lead.update(now - self._t_last, np.asarray(position) - j[0:3], j[3:6], c.gamma_dot)
+            out = TickOutput(self.setpoint(now))
+        else:
+            res = self.coord.advance(now, Measurement(t_m, tuple(position), tuple(velocity)))
+            out = TickOutput(self.setpoint(), samples=res.samples)
+        lead = self.lead
+        if (
+            lead is not None
+            and self._t_last is not None
+            and lead.cfg.learns_at(now)
+            and not self.coord.arrived
+        ):
+            here = np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) * (now - t_m)
+            lead.update(now - self._t_last, here - out.setpoint.pos, out.setpoint.vel)
         self._t_last = now
-        out = TickOutput(self.setpoint(), samples=res.samples)
+        if now < 0.0:
+            return out
         for tx in res.transmissions:
             p = Packet(tx.sample, tx.t_send, tx.dest, tx.kind)
             out.sent.append(p)
@@ -190,7 +198,8 @@ class AgentCore:
     def setpoint(self, now: float | None = None) -> SetpointENU:
         """The setpoint for the coordination state now (the run-up's when ``now`` < 0)."""
         if now is not None and now < 0.0:
-            return SetpointENU(*self.runup.setpoint(now))
+            lead_s = 0.0 if self.lead is None else self.lead.lead_s
+            return SetpointENU(*self.runup.setpoint(now + lead_s))
         c = self.coord
         g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
         if c.arrived:

@@ -1,4 +1,5 @@
-"""The setpoint lead: it settles on the vehicle's own lag and stays within its bounds."""
+"""The setpoint lead: it settles on how far the vehicle trails its setpoint, ignores transients, and
+stays within its bounds."""
 
 from __future__ import annotations
 
@@ -8,35 +9,38 @@ from hypothesis import strategies as st
 
 from etc_agent.lead import LeadConfig, SetpointLead
 
+V = np.array([0.0, 7.0, 0.0])  # the setpoint's velocity: a straight line at 7 m/s
 
-def fly_lagging_vehicle(lag_s: float, seconds: float = 20.0, dt: float = 0.02) -> SetpointLead:
-    """A vehicle on a straight line at 7 m/s that trails its setpoint by ``lag_s``: its error against
-    pd(gamma) is (lead - lag) * speed along the path."""
+
+def fly(lag_s: float, offset_m: float = 0.0, seconds: float = 20.0, dt: float = 0.02) -> SetpointLead:
+    """A vehicle that trails its setpoint by ``lag_s`` (plus ``offset_m`` along the path)."""
     lead = SetpointLead()
-    pd_dot = np.array([0.0, 7.0, 0.0])
     for _ in range(int(seconds / dt)):
-        e_pf = pd_dot * (lead.lead_s - lag_s)
-        lead.update(dt, e_pf, pd_dot, 1.0)
+        lead.update(dt, -V * lag_s + offset_m * V / 7.0, V)
     return lead
 
 
 def test_the_lead_settles_on_the_vehicles_lag():
-    for lag in (0.05, 0.2, -0.013):
-        assert abs(fly_lagging_vehicle(lag).lead_s - lag) < 1e-3 * max(1.0, abs(lag) * 100)
+    for lag in (0.05, 0.12, -0.013):
+        assert abs(fly(lag).lead_s - lag) < 1e-4
 
 
-def test_frozen_when_the_desired_speed_is_too_low():
+def test_an_offset_beyond_the_gate_is_a_transient_not_a_lag():
+    # the paper's vehicle 4 starts 4 m behind its path: the lead must not chase it
+    assert fly(0.05, offset_m=-4.0).lead_s == 0.0
+
+
+def test_frozen_when_the_setpoint_is_slow():
     lead = SetpointLead(LeadConfig(min_speed=1.0), lead_s=0.1)
-    assert lead.update(0.02, (0.0, -5.0, 0.0), (0.0, 0.5, 0.0), 1.0) == 0.1
-    assert lead.update(0.0, (0.0, -5.0, 0.0), (0.0, 7.0, 0.0), 1.0) == 0.1
+    assert lead.update(0.02, (0.0, -0.5, 0.0), (0.0, 0.5, 0.0)) == 0.1
+    assert lead.update(0.0, (0.0, -0.5, 0.0), V) == 0.1
 
 
 @given(
     st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)), max_size=50),
-    st.floats(0.0, 3.0),
+    st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50)),
 )
-def test_the_lead_stays_in_its_bounds(errors, gamma_dot):
-    lead = SetpointLead(LeadConfig(max_lead_s=0.5))
+def test_the_lead_stays_in_its_bounds(errors, v_sp):
+    lead = SetpointLead(LeadConfig(max_lead_s=0.3))
     for e in errors:
-        tau = lead.update(0.02, e, (3.0, 4.0, 0.0), gamma_dot)
-        assert -0.5 <= tau <= 0.5
+        assert -0.3 <= lead.update(0.02, e, v_sp) <= 0.3
