@@ -4,6 +4,7 @@
               [--comm etc|periodic:HZ] [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
               [--refresh S] [--rejoin] [--fleet-key-file PATH] [--signing-key-file PATH]
               [--clock-max-offset S [--clock-source ntp|gps|system]] [--vehicle-clock-min RATIO] [--dry-run]
+              [--feedforward pace|full|none] [--arrival-timeout S]
 
 Flight sequence (every timeout is in mission seconds, so it holds at any speedup):
 
@@ -73,8 +74,9 @@ from etc_agent.deploy import (
 )
 from etc_agent.mission_area import area_problems
 from etc_agent.peer_link import PeerLink
+from etc_agent.prestart import route, route_problems, shares_home, waiting_for
 from etc_agent.rejoin import project_on_path, rate_along_path, rejoin_seq_base
-from etc_agent.setpoint_limits import limits_from_params, param_names
+from etc_agent.setpoint_limits import FEEDFORWARD_MODES, limits_from_params, param_names
 from etc_agent.vehicle_clock import PaceConfig, VehiclePace
 from etc_agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
@@ -118,6 +120,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="loop rate in mission Hz (at least a periodic comm rate)",
     )
     p.add_argument("--margin", type=float, default=2.0, help="mission seconds to fly on after t_f")
+    p.add_argument(
+        "--feedforward",
+        choices=FEEDFORWARD_MODES,
+        default="pace",
+        help="what of the law's gamma'' the acceleration setpoint feeds forward (pace: without alpha)",
+    )
     p.add_argument(
         "--arrival-timeout",
         type=positive,
@@ -177,10 +185,14 @@ class Agent:
         self.sc = scenario
         self.vid = args.id
         self.origin = args.origin or scenario.origin
-        self.core = AgentCore(scenario, args.id, args.comm, refresh_s=args.refresh)
+        self.core = AgentCore(
+            scenario, args.id, args.comm, refresh_s=args.refresh, feedforward=args.feedforward
+        )
         self.log = AgentLog(Path(args.log) / f"agent_{args.id}.jsonl")
         self.frame: LocalFrame | None = None
         self.t_mission: float | None = None
+        self._pre_at = 0.0  # wall time of the last "pre" record
+        self._ground_z: float | None = None  # local NED z of the vehicle on the ground
         self.pace = VehiclePace(PaceConfig(min_ratio=args.vehicle_clock_min))
         self._next_clock_log = -float("inf")
 
@@ -197,15 +209,28 @@ class Agent:
         kind = veh.connect(self.wall(60.0))
         self.info(f"connected to {kind.name} system {veh.target_system} at {veh.url}")
         veh.request_streams()
-        veh.wait(
-            lambda: veh.tm.pos_ned is not None and (veh.tm.origin or veh.tm.home) is not None,
-            self.wall(60.0),
-            "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
-        )
+        self.wait_origin(veh)
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
         self.read_limits(veh)
+
+    def wait_origin(self, veh: VehicleLink) -> None:
+        """Wait (120 mission s: ArduCopter sets its EKF origin some 20-40 simulated s after boot) for a
+        local position and the origin, asking for the origin again every 2 mission s."""
+        asked = [time.monotonic()]
+
+        def ask_again() -> None:
+            if time.monotonic() - asked[0] > self.wall(2.0):
+                asked[0] = time.monotonic()
+                veh.request_origin()
+
+        veh.wait(
+            lambda: veh.tm.pos_ned is not None and (veh.tm.origin or veh.tm.home) is not None,
+            self.wall(120.0),
+            "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
+            every=ask_again,
+        )
 
     def read_limits(self, veh: VehicleLink) -> None:
         """Bound the setpoints by the autopilot's own limits too (:mod:`etc_agent.setpoint_limits`)."""
@@ -213,18 +238,20 @@ class Agent:
         self.core.tighten_limits(limits_from_params(veh.kind.name, got))
         self.info("setpoint limits", autopilot_params=got, limits=self.core.limits.as_dict())
 
-    def preflight(self, veh: VehicleLink) -> None:
+    def preflight(self, veh: VehicleLink, peer: PeerLink) -> None:
         self.connect(veh)
         problems = area_problems(
             self.frame.origin_enu, self.core.runup.ready_point, self.core.path, self.sc.t_f, self.sc.limits
         )
         if problems:
             raise AgentError("refusing to arm: " + "; ".join(problems))
+        shared = self.sequence_takeoff(veh, peer)
         kind = veh.kind
         here = veh.tm.pos_ned.copy()
 
         def hold_here() -> None:
             veh.send_setpoint(here)
+            self.log_pre(veh)
 
         if kind.setpoints_before_mode:
             t_end = time.monotonic() + self.wall(1.0)
@@ -246,14 +273,82 @@ class Agent:
         )
         self.info("armed")
         ready_ned = self.frame.position_to_ned(self.core.runup.ready_point)
-        climb = np.array([here[0], here[1], ready_ned[2]])
+        if not shared:  # a home of its own: up, then straight to the ready point
+            legs = [(np.array([here[0], here[1], ready_ned[2]]), "takeoff altitude", 1.0)]
+        else:  # a shared home: a low take-off, level to below the ready point, up onto it
+            up, below_ready, _ = route(self.frame.position_to_enu(here), self.core.runup.ready_point)
+            legs = [
+                (self.frame.position_to_ned(up), "the low transit height", 0.5),
+                (self.frame.position_to_ned(below_ready), "below the ready point", 1.0),
+            ]
+        legs.append((ready_ned, "the ready point", self.args.ready_tol))
         if kind.takeoff_by_command:
-            alt = float(-ready_ned[2])
+            alt = float(-legs[0][0][2])
             res = veh.command(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt)
             if res != MAV_RESULT_ACCEPTED:
                 raise AgentError(f"takeoff to {alt:.1f} m refused (MAV_RESULT {res})")
-        self._fly_to(veh, climb, "takeoff altitude", tol=1.0, keep_sending=not kind.takeoff_by_command)
-        self._fly_to(veh, ready_ned, "the ready point", tol=self.args.ready_tol)
+        for k, (target, what, tol) in enumerate(legs):
+            self._fly_to(veh, target, what, tol=tol, keep_sending=k > 0 or not kind.takeoff_by_command)
+
+    def sequence_takeoff(self, veh: VehicleLink, peer: PeerLink) -> bool:
+        """The pre-start sequence of vehicles that share a home (:mod:`etc_agent.prestart`): report this
+        vehicle's home, learn the peers', and when another vehicle shares it wait until every vehicle
+        before this one in the order is at its ready point; True if it shares its home."""
+        home = tuple(float(x) for x in self.frame.origin_enu)
+        peer.report("starting", home, detail="home")
+        ready = {v.id: AgentCore(self.sc, v.id).runup.ready_point for v in self.sc.vehicles}
+        sep = self.sc.limits.min_separation_m
+        flown = ("ready", "running", "arrived")
+        deadline = time.monotonic() + self.wall(self.args.start_timeout)
+        homes: dict[int, tuple[float, float, float]] = {self.vid: home}
+
+        def await_peers(what: str, done) -> dict:
+            while True:
+                st = peer.peer_statuses()
+                if done(st):
+                    return st
+                gone = [j for j, s in st.items() if s.state in ("failed", "stopped")]
+                if gone:
+                    raise AgentError(f"vehicles {gone} failed or stopped while this one waited for {what}")
+                if time.monotonic() > deadline:
+                    raise AgentError(f"{what}: not within {self.args.start_timeout:.0f} mission s")
+                veh.poll()
+                self.log_pre(veh)
+                time.sleep(min(0.05, self.wall(0.1)))
+
+        def all_homes(st: dict) -> bool:
+            for j, s in st.items():
+                if s.state == "starting" and s.position_enu is not None:
+                    homes[j] = s.position_enu
+            return all(j in homes or (j in st and st[j].state in flown) for j in self.sc.ids)
+
+        await_peers("every vehicle's home", all_homes)
+        sharing = [j for j in homes if j != self.vid and shares_home(homes[j], home, sep)]
+        if not sharing:
+            return False
+        before = waiting_for(self.vid, ready, homes, sep)
+        for problem in route_problems(home, ready, sep):
+            self.info(f"warning: {problem}: the shared-home sequence cannot keep {sep:.0f} m there")
+        self.info("shared home: taking off in turn", shares_with=sharing, waits_for=before)
+        await_peers(
+            f"vehicles {before} to reach their ready points",
+            lambda st: all(j in st and st[j].state in flown for j in before),
+        )
+        return True
+
+    def log_pre(self, veh: VehicleLink) -> None:
+        """Before the start, at most every 0.2 wall s: the vehicle's position (ENU) and its height above
+        where it stood when first seen (an EKF's origin altitude may sit a metre off the ground), stamped
+        with the wall time (the summary's closest approach before the start)."""
+        now = time.time()
+        if veh.tm.pos_ned is None or self.frame is None or now - self._pre_at < 0.2:
+            return
+        self._pre_at = now
+        if self._ground_z is None:  # the first position: on the ground (the agent arms it itself)
+            self._ground_z = float(veh.tm.pos_ned[2])
+        pos = self.frame.position_to_enu(veh.tm.pos_ned)
+        h = self._ground_z - float(veh.tm.pos_ned[2])
+        self.log.write("pre", wall=now, pos=[float(x) for x in pos], h=h)
 
     def _retry(self, what, veh, attempt, keepalive, done, timeout_mission: float = 60.0) -> None:
         deadline = time.monotonic() + self.wall(timeout_mission)
@@ -282,6 +377,7 @@ class Agent:
         def send() -> None:
             if keep_sending:
                 veh.send_setpoint(target_ned)
+            self.log_pre(veh)
 
         veh.wait(near, self.wall(120.0), what, every=send)
         self.info(f"reached {what}", pos_ned=veh.tm.pos_ned.tolist())
@@ -317,11 +413,7 @@ class Agent:
         kind = veh.connect(self.wall(60.0))
         self.info(f"rejoining: connected to {kind.name} system {veh.target_system} at {veh.url}")
         veh.request_streams()
-        veh.wait(
-            lambda: veh.tm.pos_ned is not None and (veh.tm.origin or veh.tm.home) is not None,
-            self.wall(60.0),
-            "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
-        )
+        self.wait_origin(veh)
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.read_limits(veh)
@@ -371,6 +463,7 @@ class Agent:
             m = peer.wait_mission(0.1)
             veh.poll()
             veh.send_setpoint(ready_ned)
+            self.log_pre(veh)
             if m is not None:
                 self.check_clock(m, peer.mission_received_at)
                 if abs(m.speedup - self.args.speedup) > 1e-9:
@@ -585,7 +678,7 @@ def _run(agent: Agent, args: argparse.Namespace, veh: VehicleLink, peer: PeerLin
         agent.reconnect(veh)
         m = agent.resume(veh, peer)
     else:
-        agent.preflight(veh)
+        agent.preflight(veh, peer)
         m = agent.wait_start(veh, peer)
     peer.report("running")
     agent.fly(veh, peer, m)

@@ -4,9 +4,12 @@ Flushed to the OS at least every ``flush_s`` wall seconds (and at close), so a k
 most that last fraction of a second.  Records (``k`` is the kind):
 
 * ``{"k": "tick", "t", "g", "gd", "gdd", "alpha", "pos": [e, n, u], "epf": [...], "acc": [...],
-  "est": {j: ghat}}`` (``acc``: the commanded acceleration, ENU m/s^2)
+  "lead", "est": {j: ghat}}`` (``acc``: the commanded acceleration, ENU m/s^2; ``lead``: the setpoint lead
+  in s, :mod:`etc_agent.lead`)
 * ``{"k": "sample", "t_k", "g", "gd", "seq"}`` (an event, or a periodic sample)
 * ``{"k": "tx", "t", "seq", "dest", "resend"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
+* ``{"k": "pre", "wall", "pos", "h"}`` before the start: wall time, ENU position and height above the
+  ground it stood on
 * ``{"k": "info", "t", "msg", ...}`` for the flight sequence, ``{"k": "end", ...}`` with counters.
 
 :func:`read_trace` rebuilds the :class:`etc_agent.summary.Trace` from a log (a truncated last line, as
@@ -67,6 +70,7 @@ class AgentLog:
             pos=[float(x) for x in pos],
             epf=[float(x) for x in (pos - core.path(c.gamma))],
             acc=[float(x) for x in out.setpoint.acc],
+            lead=0.0 if core.lead is None else float(core.lead.lead_s),
             est={str(j): c.estimate_of(j, now) for j in core.scenario.schedule.in_neighbours(core.vid, now)},
         )
 
@@ -108,6 +112,8 @@ def read_trace(path: str | Path, vid: int) -> Trace:
             tr.add(r["t"], r["g"], r["gd"], r["pos"], r["epf"], r.get("acc", (0.0, 0.0, 0.0)))
         elif k == "sample":
             tr.sample_times.append(r["t_k"])
+        elif k == "pre":
+            tr.prestart.append((r["wall"], tuple(r["pos"]), r["h"]))
         elif k == "tx":
             tr.transmissions += 1
         elif k == "end":

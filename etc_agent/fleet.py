@@ -90,12 +90,13 @@ class FleetOptions:
     personality: str = "ardupilot"
     margin: float = 2.0
     ekf_delay: float = 2.0
-    ready_timeout: float = 180.0  # mission s for every agent to be ready
+    ready_timeout: float = 600.0  # mission s for every agent to be ready (shared homes take off in turn)
     regulation: float | None = None
     threshold: float | None = None
     figures: bool = True
     progress: bool = True
     refresh: float = 0.0  # robust mode: resend the latest sample every refresh s (0 = the paper's rule)
+    feedforward: str = "pace"  # what of gamma'' the acceleration setpoint feeds forward (setpoint_limits)
     restart_agents: bool = False
     restart_gate: bool = False
     max_restarts: int = 3  # per process
@@ -369,6 +370,8 @@ class Fleet:
                 argv.append("--origin=" + ",".join(repr(x) for x in o.origin))  # "=": a latitude may be < 0
             if o.refresh > 0:
                 argv += ["--refresh", repr(o.refresh)]
+            if o.feedforward != "pace":
+                argv += ["--feedforward", o.feedforward]
             argv += self.key_args()
             self.start(f"agent_{v.id}", argv)
         self.write_run_json()
@@ -630,7 +633,10 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
     out = Path(opts.out or default_out(sc))
     out.mkdir(parents=True, exist_ok=True)
     (out / "scenario.toml").write_text(tomli_w.dumps(doc), encoding="utf-8")
-    agents = {v.id: AgentCore(sc, v.id, opts.comm, refresh_s=opts.refresh) for v in sc.vehicles}
+    agents = {
+        v.id: AgentCore(sc, v.id, opts.comm, refresh_s=opts.refresh, feedforward=opts.feedforward)
+        for v in sc.vehicles
+    }
     t0 = -(max(a.runup.duration for a in agents.values()) + 1.0)
     logs = {vid: AgentLog(out / f"agent_{vid}.jsonl", flush_s=1.0) for vid in agents}
     wall0 = time.time()

@@ -5,7 +5,7 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
               [--arducopter-bin PATH] [--arducopter-defaults PATH] [--px4-dir PATH] [--origin LAT,LON,ALT]
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
-              [--fleet-key-file PATH]
+              [--fleet-key-file PATH] [--feedforward pace|full|none]
 etc-fleet report DIR
 etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
 etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
@@ -31,6 +31,7 @@ from pathlib import Path
 from etc_agent import autopilot_sitl
 from etc_agent.fleet import VEHICLES, FleetOptions, run_fleet
 from etc_agent.operator_cli import add_operator_commands, run_operator
+from etc_agent.setpoint_limits import FEEDFORWARD_MODES
 from etc_agent.trigger import parse_comm
 from network.auth import FleetSecret
 from network.cli_args import CliParser, Triple, nonneg, positive
@@ -92,10 +93,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="robust mode: resend the latest sample every S s (0 = off)",
     )
+    r.add_argument(
+        "--feedforward",
+        choices=FEEDFORWARD_MODES,
+        default="pace",
+        help="what of the law's gamma'' the acceleration setpoints feed forward (pace: without alpha)",
+    )
     r.add_argument("--restart-agents", action="store_true", help="restart a crashed agent (it rejoins)")
     r.add_argument("--restart-gate", action="store_true", help="restart a crashed gate on the same endpoint")
     r.add_argument(
-        "--ready-timeout", type=positive, default=180.0, help="mission s for every agent to report ready"
+        "--ready-timeout", type=positive, default=600.0, help="mission s for every agent to report ready"
     )
     r.add_argument(
         "--fleet-key-file",
@@ -186,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
         figures=not args.no_figures,
         progress=not args.quiet,
         refresh=args.refresh,
+        feedforward=args.feedforward,
         restart_agents=args.restart_agents,
         restart_gate=args.restart_gate,
         ready_timeout=args.ready_timeout,

@@ -17,7 +17,9 @@ the mission announcement and the agent's status report.  Shell only: no coordina
   :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start was taken from a live
   put (None when it came as a reply to a query), for the clock offset against the announcement's ``sent``.
 * Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
-  latest report, so a monitor started later can ask for it.
+  latest report, so a monitor started later can ask for it.  The peers' reports (a subscriber on
+  ``ready/*`` and a query on opening) are kept, latest per peer, in :meth:`peer_statuses` (the pre-start
+  sequencing of vehicles that share a home reads them); an invalid one is counted ``bad_status``.
 """
 
 from __future__ import annotations
@@ -33,8 +35,15 @@ from types import TracebackType
 
 import zenoh
 
-from network.keys import FleetKeys
-from network.mission import AgentStatus, MissionAnnouncement, MissionLatch, encode_status
+from network.keys import FleetKeys, key_id
+from network.mission import (
+    AgentStatus,
+    MessageError,
+    MissionAnnouncement,
+    MissionLatch,
+    decode_status,
+    encode_status,
+)
 from network.packet import Packet, SampleFilter, encode
 from network.zenoh_config import ZenohSettings, open_session
 
@@ -69,6 +78,7 @@ class PeerLink:
         self._queue: list[Packet] = []
         self._counts: Counter = Counter()
         self._status: bytes | None = None
+        self._peers: dict[int, AgentStatus] = {}
         self._session: zenoh.Session | None = None
         self._entities: list = []  # declared subscribers, queryables, tokens: alive while referenced
         self._tx: zenoh.Publisher | None = None
@@ -90,6 +100,8 @@ class PeerLink:
             self._entities.append(s.declare_subscriber(self.keys.mission, self._on_mission))
             self._entities.append(s.declare_queryable(self.keys.ready(self.my_id), self._on_status_query))
             self._entities.append(s.liveliness().declare_token(self.keys.alive(self.my_id)))
+            self._entities.append(s.declare_subscriber(self.keys.ready("*"), self._on_peer_status))
+            s.get(self.keys.ready("*"), self._on_peer_status_reply, timeout=0.5)
             self._query_mission()
         except BaseException:
             self.__exit__(None, None, None)
@@ -221,6 +233,37 @@ class PeerLink:
         self._status = data
         self._ready.put(data)
         return st
+
+    def peer_statuses(self) -> dict[int, AgentStatus]:
+        """The latest status report of each peer heard from (not this agent's own)."""
+        with self._cv:
+            return dict(self._peers)
+
+    def _take_peer_status(self, key: str, data: bytes) -> None:
+        vid = key_id(key, f"{self.keys.root}/ready")
+        try:
+            st = decode_status(data, self.fleet, vid)
+        except MessageError:
+            with self._cv:
+                self._counts["bad_status"] += 1
+            return
+        if st.id != self.my_id:
+            with self._cv:
+                self._peers[st.id] = st
+
+    def _on_peer_status(self, sample: zenoh.Sample) -> None:
+        try:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._take_peer_status(str(sample.key_expr), sample.payload.to_bytes())
+        except Exception:
+            self._internal_error()
+
+    def _on_peer_status_reply(self, reply: zenoh.Reply) -> None:
+        try:
+            if reply.ok is not None:
+                self._take_peer_status(str(reply.ok.key_expr), reply.ok.payload.to_bytes())
+        except Exception:
+            self._internal_error()
 
     def _on_status_query(self, query: zenoh.Query) -> None:
         try:

@@ -31,6 +31,8 @@ class Trace:
     #: the lowest d(vehicle time) / d(mission time) the agent measured (etc_agent.vehicle_clock); None
     #: where unknown: in process, where the vehicle cores step on the mission clock itself
     vehicle_clock_ratio_min: float | None = None
+    #: before the start: (wall time, ENU position, height above its home), from the agent's "pre" records
+    prestart: list[tuple[float, tuple[float, float, float], float]] = field(default_factory=list)
 
     def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf, acc_cmd=(0.0, 0.0, 0.0)) -> None:
         self.t.append(t)
@@ -51,6 +53,37 @@ def _last_running_tick(tr: Trace, t_f: float) -> float:
     if not done.size:
         return tr.t[-1]
     return tr.t[done[0] - 1] if done[0] > 0 else 0.0
+
+
+def closest_approach_before_start(traces: list[Trace], airborne_m: float = 1.0, step_s: float = 0.05):
+    """The smallest distance between two vehicles both flying (more than ``airborne_m`` above their
+    homes) before the start, on a common wall-time grid; None without two such tracks (in process, where
+    the vehicles start at their ready points)."""
+    tracks = []
+    for tr in traces:
+        if len(tr.prestart) < 2:
+            continue
+        w = np.array([p[0] for p in tr.prestart])
+        tracks.append((w, np.array([p[1] for p in tr.prestart]), np.array([p[2] for p in tr.prestart])))
+    best = None
+    for a in range(len(tracks)):
+        for b in range(a + 1, len(tracks)):
+            (wa, pa, ha), (wb, pb, hb) = tracks[a], tracks[b]
+            lo, hi = max(wa[0], wb[0]), min(wa[-1], wb[-1])
+            if hi <= lo:
+                continue
+            grid = np.arange(lo, hi, step_s)
+            up = (np.interp(grid, wa, ha) > airborne_m) & (np.interp(grid, wb, hb) > airborne_m)
+            if not np.any(up):
+                continue
+            d = np.linalg.norm(
+                np.array(
+                    [np.interp(grid[up], wa, pa[:, k]) - np.interp(grid[up], wb, pb[:, k]) for k in range(3)]
+                ),
+                axis=0,
+            )
+            best = float(d.min()) if best is None else min(best, float(d.min()))
+    return best
 
 
 def summarize(
@@ -107,6 +140,7 @@ def summarize(
         "max_commanded_accel_v_ms2": float(max(np.max(np.abs(a[:, 2]), initial=0.0) for a in acc)),
         "clipped_setpoints": [tr.clipped_setpoints for tr in traces],
         "vehicle_clock_ratio_min": [tr.vehicle_clock_ratio_min for tr in traces],
+        "min_separation_before_start_m": closest_approach_before_start(traces),
         "dropped_packets": int(
             sum(gate_counts.get(k, 0) for k in ("dropped_inactive_edge", "dropped_loss", "dropped_late"))
         ),

@@ -298,8 +298,27 @@ class VehicleLink:
     def request_streams(self, streams: dict[int, float] = STREAMS) -> None:
         for msg_id, hz in streams.items():
             self.command(MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
-        self.command(MAV_CMD_REQUEST_MESSAGE, 49)  # GPS_GLOBAL_ORIGIN
-        self.command(MAV_CMD_REQUEST_MESSAGE, 242)  # HOME_POSITION
+        self.request_origin()
+
+    def request_origin(self) -> None:
+        """Ask for GPS_GLOBAL_ORIGIN and HOME_POSITION (MAV_CMD_REQUEST_MESSAGE, not waiting for the ACK):
+        an autopilot answers only once it has them (ArduCopter: when its EKF has set the origin), so a
+        caller waiting for them asks again."""
+        for msg_id in (49, 242):
+            self.conn.mav.command_long_send(
+                self.target_system,
+                MAV_COMP_ID_AUTOPILOT1,
+                MAV_CMD_REQUEST_MESSAGE,
+                0,
+                msg_id,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+            self.counters["commands"] += 1
 
     def read_params(self, names: tuple[str, ...], timeout_wall: float, tries: int = 3) -> dict[str, float]:
         """PARAM_REQUEST_READ (by name, index -1) for each of ``names``, re-asked up to ``tries`` times;

@@ -101,8 +101,9 @@ def test_a_signed_keyed_dry_run_checks_plans_reports_and_never_arms(tmp_path):
         exit_line = sitl.exit_summary()
     assert code == 0, (out, err)
     checks = [ln for ln in out.splitlines() if ln.startswith("CHECK ")]
-    assert len(checks) == 10 and all(ln.endswith(": ok") for ln in checks), out
+    assert len(checks) == 11 and all(ln.endswith(": ok") for ln in checks), out
     assert "CHECK heartbeat: ok" in checks and "CHECK ready point in reach: ok" in checks
+    assert "CHECK mission within reach of home: ok" in checks
     plan = json.loads(next(ln for ln in out.splitlines() if ln.startswith("PLAN "))[5:])
     assert {"ready_point_enu", "trajectory_start_enu", "transit_m", "runup_s"} <= set(plan)
     assert "DRY-RUN PASS" in out.splitlines()

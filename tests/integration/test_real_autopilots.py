@@ -1,0 +1,112 @@
+"""The paper mission on five real autopilots (ArduPilot's ArduCopter SITL, PX4 SITL with SIH), started by
+``etc-fleet run --vehicles arducopter|px4`` itself, held to the bar the bundled vehicle meets.
+
+The autopilots are found through ``ETC_ARDUCOPTER`` (the arducopter SITL binary) and ``ETC_PX4`` (the PX4
+folder with bin/px4 and etc/); ``.ci/run`` sets them where the builds are beside the clone.  Without
+them these tests are skipped, with the reason.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+
+import pytest
+
+from etc_agent.agent_log import read_records
+from etc_agent.inprocess import prescribed_vehicles, run_inprocess
+from network.scenario import load_scenario
+
+PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper_5uav.toml"
+SC = load_scenario(PAPER)
+pytestmark = pytest.mark.integration
+
+#: The speedup of each autopilot's run (ETC_REAL_SPEEDUP overrides both): what five instances plus the
+#: fleet hold on a 2-core machine.  ArduCopter keeps 4 (clock ratio 0.996 or better with other work on
+#: the machine); PX4 SIH keeps 1 (0.98) but falls to 0.89 x 2, and the agents stop a run whose vehicle's
+#: clock falls behind (a loaded machine fails a run, it does not fly it badly).
+SPEEDUP = {"arducopter": 4.0, "px4": 1.0}
+if os.environ.get("ETC_REAL_SPEEDUP"):
+    SPEEDUP = dict.fromkeys(SPEEDUP, float(os.environ["ETC_REAL_SPEEDUP"]))
+
+
+def _autopilot_args(kind: str) -> list[str]:
+    if kind == "arducopter":
+        path = os.environ.get("ETC_ARDUCOPTER")
+        if not path:
+            pytest.skip("ETC_ARDUCOPTER is not set (path to ArduPilot's arducopter SITL binary)")
+        return ["--arducopter-bin", path]
+    path = os.environ.get("ETC_PX4")
+    if not path:
+        pytest.skip("ETC_PX4 is not set (path to a PX4 SITL folder with bin/px4 and etc/)")
+    return ["--px4-dir", path]
+
+
+@cache
+def periodic_100hz_deliveries() -> int:
+    """Deliveries of the 100 Hz continuous baseline on the same gated digraph: they depend on the
+    schedule and the clock only, not on the vehicle, so the in-process fleet counts them."""
+    run = run_inprocess(SC, prescribed_vehicles(SC), "periodic:100")
+    return int(run.gate.counters["delivered"])
+
+
+def fly(kind: str, out: Path) -> dict:
+    cmd = [
+        sys.executable,
+        "-m",
+        "etc_agent.fleet_cli",
+        "run",
+        str(PAPER),
+        "--vehicles",
+        kind,
+        *_autopilot_args(kind),
+        "--speedup",
+        repr(SPEEDUP[kind]),
+        "--out",
+        str(out),
+        "--quiet",
+        "--no-figures",
+    ]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=540)
+    summary_file = out / "summary.json"
+    assert summary_file.exists(), f"no summary: {res.stderr[-2000:]}"
+    summary = json.loads(summary_file.read_text())
+    assert res.returncode == 0 and not summary["failures"], (summary["failures"], res.stderr[-2000:])
+    return summary
+
+
+def limits_used(out: Path, vid: int) -> dict:
+    recs = [r for r in read_records(out / f"agent_{vid}.jsonl") if r.get("msg") == "setpoint limits"]
+    assert recs, f"agent {vid} logged no setpoint limits"
+    return recs[-1]["limits"]
+
+
+@pytest.mark.timeout(600)
+@pytest.mark.parametrize("kind", ["arducopter", "px4"])
+def test_the_paper_mission_on_five_real_autopilots_meets_the_bar(kind, tmp_path):
+    s = fly(kind, tmp_path / kind)
+    arrivals = s["arrival_s"]
+    assert all(a is not None for a in arrivals), f"not every vehicle arrived: {arrivals}"
+    assert s["arrival_spread_s"] <= 0.075, s["arrival_spread_s"]
+    assert abs(s["mean_arrival_minus_tf_s"]) <= 0.1, s["mean_arrival_minus_tf_s"]
+    assert s["min_separation_m"] >= max(9.5, 10.0 - s["max_path_error_m_after_5s"]), (
+        s["min_separation_m"],
+        s["max_path_error_m_after_5s"],
+    )
+    baseline = periodic_100hz_deliveries()
+    assert s["deliveries"] <= 0.02 * baseline, (s["deliveries"], baseline)
+    # no commanded acceleration above the vehicle's limit (its own, read at connect, or the scenario's)
+    accel_h = min(limits_used(tmp_path / kind, vid)["accel_h"] for vid in SC.ids)
+    assert s["max_commanded_accel_h_ms2"] <= accel_h + 1e-6, (s["max_commanded_accel_h_ms2"], accel_h)
+    # the paper's result: vehicles 3, 4 and 5 each trigger more often than 1 and 2
+    ev = s["events"]
+    assert min(ev[2:]) > max(ev[:2]), ev
+    # each instance kept its own folder and flight log
+    for vid in SC.ids:
+        folder = tmp_path / kind / f"autopilot_{vid}"
+        logs = list(folder.rglob("*.BIN")) + list(folder.rglob("*.ulg"))
+        assert logs, f"no flight log in {folder}"
