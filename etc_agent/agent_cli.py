@@ -232,9 +232,10 @@ class Agent:
             every=ask_again,
         )
 
-    def read_limits(self, veh: VehicleLink) -> None:
-        """Bound the setpoints by the autopilot's own limits too (:mod:`etc_agent.setpoint_limits`)."""
-        got = veh.read_params(param_names(veh.kind.name), self.wall(5.0))
+    def read_limits(self, veh: VehicleLink, timeout_mission: float = 5.0) -> None:
+        """Bound the setpoints by the autopilot's own limits too (:mod:`etc_agent.setpoint_limits`); a
+        parameter the autopilot does not have costs the whole timeout (nothing answers it)."""
+        got = veh.read_params(param_names(veh.kind.name), self.wall(timeout_mission))
         self.core.tighten_limits(limits_from_params(veh.kind.name, got))
         self.info("setpoint limits", autopilot_params=got, limits=self.core.limits.as_dict())
 
@@ -416,7 +417,7 @@ class Agent:
         self.wait_origin(veh)
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
-        self.read_limits(veh)
+        self.read_limits(veh, timeout_mission=1.0)  # the vehicle flies on its last setpoint meanwhile
         if not (veh.tm.armed and veh.in_guided()):
             raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
 

@@ -44,6 +44,7 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
         "WPNAV_SPEED_UP": Param(250.0, MAV_PARAM_TYPE_REAL32, 10.0, 1000.0),
         "WPNAV_SPEED_DN": Param(150.0, MAV_PARAM_TYPE_REAL32, 10.0, 500.0),
         "WPNAV_ACCEL": Param(250.0, MAV_PARAM_TYPE_REAL32, 50.0, 500.0),
+        "WPNAV_ACCEL_Z": Param(100.0, MAV_PARAM_TYPE_REAL32, 50.0, 500.0),
         "LAND_SPEED": Param(50.0, MAV_PARAM_TYPE_INT16, 30.0, 200.0),
         "ANGLE_MAX": Param(3000.0, MAV_PARAM_TYPE_INT16, 1000.0, 8000.0),
         "DISARM_DELAY": Param(10.0, MAV_PARAM_TYPE_INT8, 0.0, 127.0),
@@ -66,6 +67,9 @@ def _px4(sysid: int) -> dict[str, Param]:
         "MPC_Z_VEL_MAX_UP": Param(3.0, MAV_PARAM_TYPE_REAL32, 0.5, 8.0),
         "MPC_Z_VEL_MAX_DN": Param(1.5, MAV_PARAM_TYPE_REAL32, 0.5, 4.0),
         "MPC_TILTMAX_AIR": Param(45.0, MAV_PARAM_TYPE_REAL32, 20.0, 89.0),
+        "MPC_ACC_HOR": Param(3.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
+        "MPC_ACC_UP_MAX": Param(4.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
+        "MPC_ACC_DOWN_MAX": Param(3.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
     }
 
 
