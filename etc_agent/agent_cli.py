@@ -72,6 +72,7 @@ from etc_agent.deploy import (
     dry_run_plan,
     preflight_report,
 )
+from etc_agent.lead import lead_config_for
 from etc_agent.mission_area import area_problems
 from etc_agent.peer_link import PeerLink
 from etc_agent.prestart import route, route_problems, shares_home, waiting_for
@@ -88,6 +89,9 @@ from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
 
 #: Mission seconds after t_f an agent keeps flying, waiting for its vehicle to cross the arrival plane.
 ARRIVAL_TIMEOUT_S = 30.0
+#: Mission seconds an agent waits for its peers' homes before it takes its turn (a peer not heard of by
+#: then has not reached its vehicle: it will see this vehicle's home and wait for it if they share one).
+HOME_WAIT_S = 10.0
 #: Mission seconds between two "vehicle clock" records.
 CLOCK_LOG_S = 5.0
 MAV_RESULT_ACCEPTED = 0
@@ -214,6 +218,7 @@ class Agent:
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
         self.read_limits(veh)
+        self.fit_lead(veh)
 
     def wait_origin(self, veh: VehicleLink) -> None:
         """Wait (120 mission s: ArduCopter sets its EKF origin some 20-40 simulated s after boot) for a
@@ -231,6 +236,11 @@ class Agent:
             "LOCAL_POSITION_NED and GPS_GLOBAL_ORIGIN / HOME_POSITION",
             every=ask_again,
         )
+
+    def fit_lead(self, veh: VehicleLink) -> None:
+        """The setpoint lead measured for this kind of autopilot (:func:`etc_agent.lead.lead_config_for`)."""
+        if self.core.lead is not None:
+            self.core.lead.cfg = lead_config_for(veh.kind.name)
 
     def read_limits(self, veh: VehicleLink, timeout_mission: float = 5.0) -> None:
         """Bound the setpoints by the autopilot's own limits too (:mod:`etc_agent.setpoint_limits`); a
@@ -323,7 +333,15 @@ class Agent:
                     homes[j] = s.position_enu
             return all(j in homes or (j in st and st[j].state in flown) for j in self.sc.ids)
 
-        await_peers("every vehicle's home", all_homes)
+        t_homes = time.monotonic() + self.wall(HOME_WAIT_S)
+
+        def homes_or_late(st: dict) -> bool:
+            return all_homes(st) or time.monotonic() > t_homes
+
+        await_peers("every vehicle's home", homes_or_late)
+        unheard = [j for j in self.sc.ids if j not in homes]
+        if unheard:
+            self.info(f"no home heard from vehicles {unheard} within {HOME_WAIT_S:.0f} mission s")
         sharing = [j for j in homes if j != self.vid and shares_home(homes[j], home, sep)]
         if not sharing:
             return False
@@ -338,9 +356,10 @@ class Agent:
         return True
 
     def log_pre(self, veh: VehicleLink) -> None:
-        """Before the start, at most every 0.2 wall s: the vehicle's position (ENU) and its height above
-        where it stood when first seen (an EKF's origin altitude may sit a metre off the ground), stamped
-        with the wall time (the summary's closest approach before the start)."""
+        """Before the start, at most every 0.2 wall s: the vehicle's position (ENU), its height above
+        where it stood when first seen and whether it flies (the autopilot's landed state, or else that
+        height above 1 m: an EKF's altitude on the ground may drift by more), stamped with the wall time
+        (the summary's closest approach before the start)."""
         now = time.time()
         if veh.tm.pos_ned is None or self.frame is None or now - self._pre_at < 0.2:
             return
@@ -349,7 +368,11 @@ class Agent:
             self._ground_z = float(veh.tm.pos_ned[2])
         pos = self.frame.position_to_enu(veh.tm.pos_ned)
         h = self._ground_z - float(veh.tm.pos_ned[2])
-        self.log.write("pre", wall=now, pos=[float(x) for x in pos], h=h)
+        landed = (
+            veh.tm.landed_state
+        )  # EXTENDED_SYS_STATE: 1 on the ground, 2 in the air, 3/4 take-off/landing
+        air = landed in (2, 3, 4) if landed else h > 1.0
+        self.log.write("pre", wall=now, pos=[float(x) for x in pos], h=h, air=air)
 
     def _retry(self, what, veh, attempt, keepalive, done, timeout_mission: float = 60.0) -> None:
         deadline = time.monotonic() + self.wall(timeout_mission)
@@ -418,6 +441,7 @@ class Agent:
         geo = veh.tm.origin or veh.tm.home
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.read_limits(veh, timeout_mission=1.0)  # the vehicle flies on its last setpoint meanwhile
+        self.fit_lead(veh)
         if not (veh.tm.armed and veh.in_guided()):
             raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
 

@@ -47,9 +47,14 @@ def loop_period_s(trigger: Trigger, rate_hz: float = AGENT_RATE_HZ) -> float:
 
 @dataclass(frozen=True)
 class SetpointENU:
+    """What the vehicle is told (``pos``, ``vel``, ``acc``: led and bounded), and ``on_path``, the point
+    of the plan it stands for (position and velocity without the lead: ``pd(gamma)``, ``pd'(gamma)
+    gamma'``, or the run-up's), where a perfect path follower would be."""
+
     pos: np.ndarray
     vel: np.ndarray
     acc: np.ndarray
+    on_path: tuple[np.ndarray, np.ndarray] | None = None
 
 
 @dataclass
@@ -175,15 +180,11 @@ class AgentCore:
         else:
             res = self.coord.advance(now, Measurement(t_m, tuple(position), tuple(velocity)))
             out = TickOutput(self.setpoint(), samples=res.samples)
-        lead = self.lead
-        if (
-            lead is not None
-            and self._t_last is not None
-            and lead.cfg.learns_at(now)
-            and not self.coord.arrived
-        ):
+        lead, c = self.lead, self.coord
+        if lead is not None and self._t_last is not None and lead.cfg.learns_at(now) and not c.arrived:
             here = np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) * (now - t_m)
-            lead.update(now - self._t_last, here - out.setpoint.pos, out.setpoint.vel)
+            p_plan, v_plan = out.setpoint.on_path  # pd(gamma), pd'(gamma) gamma' (or the run-up's)
+            lead.update(now - self._t_last, here - p_plan, v_plan, 1.0)
         self._t_last = now
         if now < 0.0:
             return out
@@ -197,22 +198,23 @@ class AgentCore:
 
     def setpoint(self, now: float | None = None) -> SetpointENU:
         """The setpoint for the coordination state now (the run-up's when ``now`` < 0)."""
+        lead_s = 0.0 if self.lead is None else self.lead.lead_s
         if now is not None and now < 0.0:
-            lead_s = 0.0 if self.lead is None else self.lead.lead_s
-            return SetpointENU(*self.runup.setpoint(now + lead_s))
+            p0, v0, _ = self.runup.setpoint(now)
+            return SetpointENU(*self.runup.setpoint(now + lead_s), on_path=(p0, v0))
         c = self.coord
         g, gd, gdd = c.gamma, c.gamma_dot, c.gamma_ddot
         if c.arrived:
-            return SetpointENU(self.path(self.scenario.t_f), np.zeros(3), np.zeros(3))
-        if self.lead is not None:
-            g = min(g + self.lead.lead_s * gd, self.scenario.t_f)
-        j = self.jet(g)
+            end = self.path(self.scenario.t_f)
+            return SetpointENU(end, np.zeros(3), np.zeros(3), on_path=(end, np.zeros(3)))
+        here = self.jet(g)
+        j = self.jet(min(g + lead_s * gd, self.scenario.t_f)) if lead_s else here
         v = j[3:6]
         gdd_ff = feedforward_gdd(self.feedforward, gdd, c.alpha)
         vel, acc, clipped = bound(v * gd, j[6:9] * gd * gd + v * gdd_ff, self.limits)
         if clipped:
             self.counters["clipped_setpoints"] += 1
-        return SetpointENU(j[0:3], np.array(vel), np.array(acc))
+        return SetpointENU(j[0:3], np.array(vel), np.array(acc), on_path=(here[0:3], here[3:6] * gd))
 
     def tighten_limits(self, limits: Limits) -> None:
         """Bound the setpoints by ``limits`` too (a connected autopilot's own, read at connect)."""

@@ -8,8 +8,8 @@ most that last fraction of a second.  Records (``k`` is the kind):
   in s, :mod:`etc_agent.lead`)
 * ``{"k": "sample", "t_k", "g", "gd", "seq"}`` (an event, or a periodic sample)
 * ``{"k": "tx", "t", "seq", "dest", "resend"}`` and ``{"k": "rx", "t", "from", "seq", "t_k"}``
-* ``{"k": "pre", "wall", "pos", "h"}`` before the start: wall time, ENU position and height above the
-  ground it stood on
+* ``{"k": "pre", "wall", "pos", "h", "air"}`` before the start: wall time, ENU position, height above the
+  ground it stood on, whether it flies
 * ``{"k": "info", "t", "msg", ...}`` for the flight sequence, ``{"k": "end", ...}`` with counters.
 
 :func:`read_trace` rebuilds the :class:`etc_agent.summary.Trace` from a log (a truncated last line, as
@@ -113,7 +113,7 @@ def read_trace(path: str | Path, vid: int) -> Trace:
         elif k == "sample":
             tr.sample_times.append(r["t_k"])
         elif k == "pre":
-            tr.prestart.append((r["wall"], tuple(r["pos"]), r["h"]))
+            tr.prestart.append((r["wall"], tuple(r["pos"]), bool(r.get("air", r["h"] > 1.0))))
         elif k == "tx":
             tr.transmissions += 1
         elif k == "end":

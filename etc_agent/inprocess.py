@@ -48,8 +48,9 @@ class VehicleModel(Protocol):
 class PrescribedErrorVehicle:
     """A perfect path follower with a prescribed path-following error: the vehicle is at
     ``pd(gamma(t)) + e0 exp(-t / tau)`` (the initial offset decaying), the model of the pure coordination
-    simulation (issue 2).  Between setpoints it moves with the setpoint's velocity, as a follower of the
-    continuous reference would."""
+    simulation.  It takes ``pd(gamma)`` from the setpoint's ``on_path`` (the plan's point, not the led
+    setpoint: it has no lag to lead).  Between setpoints it moves with that point's velocity, as a
+    follower of the continuous reference would."""
 
     e0: np.ndarray
     tau: float = 2.0
@@ -67,7 +68,8 @@ class PrescribedErrorVehicle:
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         e, de = self.error()
         assert self.sp is not None
-        return self.sp.pos + self.sp.vel * (self.t - self.t_sp) + e, self.sp.vel + de
+        pos, vel = self.sp.on_path if self.sp.on_path is not None else (self.sp.pos, self.sp.vel)
+        return pos + vel * (self.t - self.t_sp) + e, vel + de
 
     def command(self, sp: SetpointENU, t: float) -> None:
         self.sp, self.t_sp = sp, t

@@ -31,8 +31,8 @@ class Trace:
     #: the lowest d(vehicle time) / d(mission time) the agent measured (etc_agent.vehicle_clock); None
     #: where unknown: in process, where the vehicle cores step on the mission clock itself
     vehicle_clock_ratio_min: float | None = None
-    #: before the start: (wall time, ENU position, height above its home), from the agent's "pre" records
-    prestart: list[tuple[float, tuple[float, float, float], float]] = field(default_factory=list)
+    #: before the start: (wall time, ENU position, flying), from the agent's "pre" records
+    prestart: list[tuple[float, tuple[float, float, float], bool]] = field(default_factory=list)
 
     def add(self, t: float, gamma: float, gamma_dot: float, position, e_pf, acc_cmd=(0.0, 0.0, 0.0)) -> None:
         self.t.append(t)
@@ -55,16 +55,17 @@ def _last_running_tick(tr: Trace, t_f: float) -> float:
     return tr.t[done[0] - 1] if done[0] > 0 else 0.0
 
 
-def closest_approach_before_start(traces: list[Trace], airborne_m: float = 1.0, step_s: float = 0.05):
-    """The smallest distance between two vehicles both flying (more than ``airborne_m`` above their
-    homes) before the start, on a common wall-time grid; None without two such tracks (in process, where
-    the vehicles start at their ready points)."""
+def closest_approach_before_start(traces: list[Trace], step_s: float = 0.05):
+    """The smallest distance between two vehicles both flying before the start, on a common wall-time
+    grid (a vehicle counts as flying at a grid instant when both records around it say it flies); None
+    without two such tracks (in process, where the vehicles start at their ready points)."""
     tracks = []
     for tr in traces:
         if len(tr.prestart) < 2:
             continue
         w = np.array([p[0] for p in tr.prestart])
-        tracks.append((w, np.array([p[1] for p in tr.prestart]), np.array([p[2] for p in tr.prestart])))
+        flying = np.array([float(p[2]) for p in tr.prestart])
+        tracks.append((w, np.array([p[1] for p in tr.prestart]), flying))
     best = None
     for a in range(len(tracks)):
         for b in range(a + 1, len(tracks)):
@@ -73,7 +74,7 @@ def closest_approach_before_start(traces: list[Trace], airborne_m: float = 1.0, 
             if hi <= lo:
                 continue
             grid = np.arange(lo, hi, step_s)
-            up = (np.interp(grid, wa, ha) > airborne_m) & (np.interp(grid, wb, hb) > airborne_m)
+            up = (np.interp(grid, wa, ha) > 0.999) & (np.interp(grid, wb, hb) > 0.999)
             if not np.any(up):
                 continue
             d = np.linalg.norm(

@@ -1,5 +1,5 @@
-"""The setpoint lead: it settles on how far the vehicle trails its setpoint, ignores transients, and
-stays within its bounds."""
+"""The setpoint lead: it brings a vehicle that trails its setpoint onto pd(gamma), waits for the start-up
+transient, ignores a vehicle held back, and stays within its bounds."""
 
 from __future__ import annotations
 
@@ -7,40 +7,46 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from etc_agent.lead import LeadConfig, SetpointLead
+from etc_agent.lead import LeadConfig, SetpointLead, lead_config_for
 
-V = np.array([0.0, 7.0, 0.0])  # the setpoint's velocity: a straight line at 7 m/s
+PD_DOT = np.array([0.0, 7.0, 0.0])  # a straight line at 7 m/s (gamma' = 1)
 
 
-def fly(lag_s: float, offset_m: float = 0.0, seconds: float = 20.0, dt: float = 0.02) -> SetpointLead:
-    """A vehicle that trails its setpoint by ``lag_s`` (plus ``offset_m`` along the path)."""
+def fly(lag_s: float, seconds: float = 30.0, dt: float = 0.02, t0: float = 5.0) -> SetpointLead:
+    """A vehicle that trails its setpoint pd(gamma + tau) by ``lag_s``: its error against pd(gamma) is
+    (tau - lag) * speed along the path."""
     lead = SetpointLead()
-    for _ in range(int(seconds / dt)):
-        lead.update(dt, -V * lag_s + offset_m * V / 7.0, V)
+    for k in range(int(seconds / dt)):
+        if lead.cfg.learns_at(t0 + k * dt):
+            lead.update(dt, PD_DOT * (lead.lead_s - lag_s), PD_DOT, 1.0)
     return lead
 
 
 def test_the_lead_settles_on_the_vehicles_lag():
-    for lag in (0.05, 0.12, -0.013):
-        assert abs(fly(lag).lead_s - lag) < 1e-4
+    for lag in (0.05, 0.2, -0.013):
+        assert abs(fly(lag).lead_s - lag) < 1e-3
 
 
-def test_an_offset_beyond_the_gate_is_a_transient_not_a_lag():
-    # the paper's vehicle 4 starts 4 m behind its path: the lead must not chase it
-    assert fly(0.05, offset_m=-4.0).lead_s == 0.0
-
-
-def test_frozen_when_the_setpoint_is_slow():
-    lead = SetpointLead(LeadConfig(min_speed=1.0), lead_s=0.1)
-    assert lead.update(0.02, (0.0, -0.5, 0.0), (0.0, 0.5, 0.0)) == 0.1
-    assert lead.update(0.0, (0.0, -0.5, 0.0), V) == 0.1
+def test_not_before_the_start_up_transient_nor_for_a_vehicle_held_back():
+    cfg = LeadConfig()
+    assert not cfg.learns_at(0.0) and not cfg.learns_at(cfg.settle_s - 0.01) and cfg.learns_at(cfg.settle_s)
+    lead = SetpointLead(lead_s=0.1)
+    held_back = PD_DOT / 7.0 * -(cfg.gate_m + 0.5)  # a gust or a fault: for alpha, not the lead
+    assert lead.update(0.02, held_back, PD_DOT, 1.0) == 0.1
+    assert lead.update(0.02, (0.0, -0.5, 0.0), (0.0, 0.5, 0.0), 1.0) == 0.1  # too slow
+    assert lead.update(0.0, (0.0, -0.5, 0.0), PD_DOT, 1.0) == 0.1
 
 
 @given(
     st.lists(st.tuples(st.floats(-1e3, 1e3), st.floats(-1e3, 1e3), st.floats(-1e3, 1e3)), max_size=50),
-    st.tuples(st.floats(-50, 50), st.floats(-50, 50), st.floats(-50, 50)),
+    st.floats(0.0, 3.0),
 )
-def test_the_lead_stays_in_its_bounds(errors, v_sp):
+def test_the_lead_stays_in_its_bounds(errors, gamma_dot):
     lead = SetpointLead(LeadConfig(max_lead_s=0.3))
     for e in errors:
-        assert -0.3 <= lead.update(0.02, e, v_sp) <= 0.3
+        assert -0.3 <= lead.update(0.02, e, (3.0, 4.0, 0.0), gamma_dot) <= 0.3
+
+
+def test_only_px4_leads_its_run_up():
+    assert lead_config_for("px4").learns_at(-1.0) and not lead_config_for("ardupilot").learns_at(-1.0)
+    assert lead_config_for("ardupilot").learns_at(6.0) and not lead_config_for("px4").learns_at(2.0)
