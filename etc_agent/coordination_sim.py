@@ -1,4 +1,4 @@
-"""``etc-coord-sim``: the pure coordination simulation of a scenario (issue 2).
+"""``etc-coord-sim``: the pure coordination simulation of a scenario.
 
 The coordination dynamics of every agent, the estimators, triggers and the gate, in process on a
 virtual clock, with vehicles that follow their setpoints perfectly except for a prescribed

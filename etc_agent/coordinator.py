@@ -7,7 +7,7 @@ in-process fleet) calls
 * :meth:`Coordinator.advance` with the mission time it has reached and the vehicle's latest measured state;
   it returns the transmissions to publish now.
 
-What it implements (paper, Section IV; DESIGN.md "points the paper leaves open"):
+What it implements (paper, Section IV, and the project's readings of what it leaves open):
 
 * eq. dyn1 integrated with RK4 sub-steps of at most ``substep_s`` that land on every digraph switch, pace
   change and periodic sampling instant, so ``N_i(t)`` and ``gd'`` are constant inside a sub-step; the

@@ -73,7 +73,7 @@ def test_coordination_error_settles_near_zero(etc_run):
 
 
 def test_every_sample_reaches_every_out_neighbour_whose_edge_was_active(etc_run):
-    """DESIGN.md invariant: a sample reaches each out-neighbour whose edge is active at some tick
+    """The sending rule's invariant: a sample reaches each out-neighbour whose edge is active at some tick
     between the tick it is sent and the next sample."""
     sched, dt = etc_run.scenario.schedule, 0.005
     delivered = {(e.sender, e.dest, e.seq) for e in etc_run.gate.events if e.outcome == "delivered"}

@@ -1,4 +1,4 @@
-"""Faults the fleet must survive (issue 6): packet loss and delay, partitions, an agent crashing and
+"""Faults the fleet must survive: packet loss and delay, partitions, an agent crashing and
 rejoining, the gate crashing and restarting, the vehicle link lost, a peer never starting, Ctrl-C.
 
 The network faults run in process (deterministic, virtual clock); the process faults run the real
