@@ -20,7 +20,7 @@ after arrival (gamma = t_f) it holds the final point.  Before mission time 0 the
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -91,17 +91,9 @@ def coordinator_config(
     )
 
 
-def scenario_kinematic_limits(scenario: Scenario) -> dict[str, float]:
-    """The scenario's ``[limits]`` that bound the setpoints (:class:`etc_agent.setpoint_limits.Limits`)."""
-    lim = scenario.limits
-    return dict(
-        speed_h=lim.speed_h,
-        climb=lim.climb,
-        descent=lim.descent,
-        accel_h=lim.accel_h,
-        accel_up=lim.accel_up,
-        accel_down=lim.accel_down,
-    )
+def scenario_kinematic_limits(scenario: Scenario) -> Limits:
+    """The scenario's ``[limits]`` that bound the setpoints (the fields the two tables share)."""
+    return Limits(**{f.name: getattr(scenario.limits, f.name) for f in fields(Limits)})
 
 
 class AgentCore:
@@ -122,7 +114,7 @@ class AgentCore:
         self.feedforward = feedforward
         self.lead = SetpointLead() if lead else None
         self._t_last: float | None = None
-        self.limits = Limits(**scenario_kinematic_limits(scenario))
+        self.limits = scenario_kinematic_limits(scenario)
         self.scenario = scenario
         self.vid = vid
         self.path = desired_path(scenario, vid)
