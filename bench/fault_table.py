@@ -1,5 +1,5 @@
-"""The README's fault table: each fault injected into the paper mission, what happened, arrival spread,
-messages and data lost.
+"""The fault table of docs/RESULTS.md: each fault injected into the paper mission, what happened,
+arrival spread, messages and data lost.
 
     .venv/bin/python bench/fault_table.py [--skip-processes]
 

@@ -1,7 +1,8 @@
 """Figures of a run, computed the same way for the in-process and the multi-process fleet.
 
 Input: per-vehicle traces (time, gamma, gamma', ENU position, path-following error) and the sample
-instants, plus the gate's counters.  Output: the ``summary.json`` dictionary (README, "Run folder").
+instants, plus the gate's counters.  Output: the ``summary.json`` dictionary
+(docs/REFERENCE.md, "The run folder").
 """
 
 from __future__ import annotations
