@@ -7,7 +7,9 @@ clock (one setpoint per LOCAL_POSITION_NED, asked for at 50 Hz, for the referenc
 
 1. a 7 m/s straight line north at 10 m: accelerate at 2 m/s^2, cruise 6 s, brake at 2 m/s^2 to a stop,
    then hold the end point for 5 s;
-2. back south: accelerate at 2 m/s^2 to 7 m/s, cruise 2 s, then the stream stops (nothing more is sent).
+2. back south: accelerate at 2 m/s^2 to 7 m/s, cruise 2 s, then the stream stops (nothing more is sent);
+3. north again from where run 2 stopped: accelerate to 7 m/s, cruise 3 s, then the commanded position
+   jumps 2 m ahead (its velocity and acceleration unchanged) and the cruise goes on for 8 s.
 
 Figures (errors against the continuous reference at the position's own ``time_boot_ms``):
 
@@ -16,7 +18,11 @@ Figures (errors against the continuous reference at the position's own ``time_bo
   the acceleration (+ = behind);
 * overshoot past the stopping point, after the braking started;
 * stopped: vehicle seconds from the last setpoint of run 2 until the horizontal speed is below 0.5 m/s
-  (ArduCopter holds the last velocity for GUID_TIMEOUT, 3 s, then brakes).
+  (ArduCopter holds the last velocity for GUID_TIMEOUT, 3 s, then brakes);
+* gap closed half / 90 %: seconds after run 3's step until the vehicle has closed half / 90 % of the
+  2 m gap (its along-track error against the stepped reference, from the mean over the second before the
+  step), the rate at which the position controller makes up a position error while the velocity is
+  followed (the coordination moves the commanded position off the commanded velocity's integral).
 
     .venv/bin/python bench/guided_response.py [--targets bundled bundled-psc arducopter] [--url NAME=URL ...]
         [--speedup 5] [--arducopter-bin PATH] [--save DIR]
@@ -60,6 +66,9 @@ CRUISE_S = 6.0  # run 1 cruise
 HOLD_S = 5.0  # run 1: the end point held
 CRUISE2_S = 2.0  # run 2 cruise before the stream stops
 AFTER_S = 10.0  # run 2: recorded after the last setpoint
+CRUISE3_S = 3.0  # run 3 cruise before the step
+GAP_M = 2.0  # run 3: the step ahead in the commanded position
+GAP_AFTER_S = 8.0  # run 3: cruise after the step
 STOPPED_SPEED = 0.5  # m/s
 SETPOINT_HZ = 50.0
 ARDUCOPTER_BIN = Path("/work/shared/autopilots/arducopter/arducopter")
@@ -94,6 +103,7 @@ class Trace:
     rows: list[tuple[int, float, float, float, float, float, float, float]] = field(default_factory=list)
     hover: tuple[float, float, float] = (0.0, 0.0, 0.0)
     last_setpoint_s: float = 0.0
+    start3: tuple[float, float, float] = (0.0, 0.0, 0.0)
     notes: list[str] = field(default_factory=list)
 
 
@@ -103,6 +113,8 @@ class Figures:
     lag_accel: float
     overshoot: float
     stopped_s: float
+    gap_half_s: float
+    gap_90_s: float
 
 
 def figures(tr: Trace) -> Figures:
@@ -123,6 +135,7 @@ def figures(tr: Trace) -> Figures:
             lags.append(-en)
         if tau >= t_dec:
             along_after.append(n - n0)
+    gap_half, gap_90 = _gap_closing(tr)
     stopped = math.nan
     for run, tau, _n, _e, _d, vn, ve, _vd in tr.rows:
         if run == 2 and tau > tr.last_setpoint_s and math.hypot(vn, ve) < STOPPED_SPEED:
@@ -133,7 +146,29 @@ def figures(tr: Trace) -> Figures:
         sum(lags) / len(lags) if lags else math.nan,
         max(0.0, max(along_after) - length) if along_after else math.nan,
         stopped,
+        gap_half,
+        gap_90,
     )
+
+
+def _gap_closing(tr: Trace) -> tuple[float, float]:
+    """Run 3's two gap figures (module docstring) from its rows."""
+    t_step = SPEED / ACCEL + CRUISE3_S
+    n0 = tr.start3[0]
+    err = [
+        (tau, n - (n0 + profile(tau, None)[0] + (GAP_M if tau >= t_step else 0.0)))
+        for run, tau, n, *_ in tr.rows
+        if run == 3
+    ]
+    before = [e for tau, e in err if t_step - 1.0 <= tau < t_step]
+    if not before:
+        return math.nan, math.nan
+    base = sum(before) / len(before)
+    out = []
+    for frac in (0.5, 0.9):
+        hit = next((tau for tau, e in err if tau >= t_step and e - base >= GAP_M * (frac - 1.0)), None)
+        out.append(math.nan if hit is None else hit - t_step)
+    return out[0], out[1]
 
 
 def _send(m: mavutil.mavfile, t_boot_ms: int, p, v, a) -> None:
@@ -171,9 +206,12 @@ def _takeoff(m: mavutil.mavfile, speedup: float) -> None:
     _wait(m, lambda p: p.time_boot_ms - first.time_boot_ms > 4000, "LOCAL_POSITION_NED", 60.0, "the hover")
 
 
-def _stream(m: mavutil.mavfile, tr: Trace, run: int, start, sign: float, cruise_s, stop_s, record_s):
+def _stream(
+    m: mavutil.mavfile, tr: Trace, run: int, start, sign: float, cruise_s, stop_s, record_s, step_at=None
+):
     """Stream the line from ``start`` (heading north for sign +1, south for -1) until reference time
-    ``stop_s``; record until ``record_s``.  Returns the reference time (vehicle s) of the last setpoint."""
+    ``stop_s``, its position GAP_M further on from ``step_at`` (None: never); record until ``record_s``.
+    Returns the reference time (vehicle s) of the last setpoint."""
     t0 = None
     last = 0.0
     n0, e0, d0 = start
@@ -187,6 +225,8 @@ def _stream(m: mavutil.mavfile, tr: Trace, run: int, start, sign: float, cruise_
         tr.rows.append((run, tau, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         if tau <= stop_s:
             s, v, a = profile(tau, cruise_s)
+            if step_at is not None and tau >= step_at:
+                s += GAP_M
             _send(m, msg.time_boot_ms, (n0 + sign * s, e0, d0), (sign * v, 0.0, 0.0), (sign * a, 0.0, 0.0))
             last = tau
         if tau >= record_s:
@@ -209,6 +249,10 @@ def fly(name: str, url: str, speedup: float) -> Trace:
         start2 = (tr.hover[0] + length, tr.hover[1], tr.hover[2])
         stop2 = t_a + CRUISE2_S
         tr.last_setpoint_s = _stream(m, tr, 2, start2, -1.0, None, stop2, stop2 + AFTER_S)
+        p = _wait(m, lambda p: True, "LOCAL_POSITION_NED", 10.0, "a position")
+        tr.start3 = (p.x, p.y, -ALTITUDE)
+        step = t_a + CRUISE3_S
+        _stream(m, tr, 3, tr.start3, 1.0, None, step + GAP_AFTER_S, step + GAP_AFTER_S, step_at=step)
         return tr
     finally:
         m.close()
@@ -243,6 +287,8 @@ def table(results: dict[str, Figures]) -> str:
         ("mean lag while accelerating (+ = behind)", "m", lambda f: f.lag_accel),
         ("overshoot past the stopping point", "m", lambda f: f.overshoot),
         ("stopped (< 0.5 m/s) after the stream stops at 7 m/s", "s", lambda f: f.stopped_s),
+        ("2 m gap ahead at cruise: half closed", "s", lambda f: f.gap_half_s),
+        ("2 m gap ahead at cruise: 90 % closed", "s", lambda f: f.gap_90_s),
     ]
     out = ["| figure | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
     for label, unit, get in rows:

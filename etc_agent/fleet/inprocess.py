@@ -28,6 +28,7 @@ from network.gate.rules import GateCore
 from network.geo import LocalFrame
 from network.packet import Sample
 from network.scenario import Scenario
+from sitl_vehicle.dynamics.airframe import Airframe, airframe_for
 from sitl_vehicle.dynamics.guided_psc import PscParams
 from sitl_vehicle.dynamics.vehicle import Setpoint as VSetpoint
 from sitl_vehicle.dynamics.vehicle import Vehicle
@@ -181,9 +182,10 @@ class SitlVehicleModel:
         wind=None,
         t0: float = 0.0,
         psc: PscParams | None = None,
+        airframe: Airframe | None = None,
     ) -> None:
         self.frame = LocalFrame(np.asarray(home_enu, dtype=float))
-        self.v = Vehicle(wind=wind, psc=psc)
+        self.v = Vehicle(airframe, wind=wind, psc=psc)
         self.v.wind_time_offset = t0
         a = self.v.airframe
         self.v.physics.set_state(
@@ -216,6 +218,7 @@ def sitl_vehicles(
     ``position_control``: ``cascade`` or ``arducopter`` (its GUIDED control with ArduCopter's defaults),
     as ``sitl-vehicle --position-control``."""
     psc = PscParams() if position_control == "arducopter" else None
+    airframe = airframe_for(position_control)
 
     out: dict[int, VehicleModel] = {}
     for vid, a in agents.items():
@@ -226,5 +229,6 @@ def sitl_vehicles(
             WindModel.from_spec(scenario.wind_for(vid)),
             t0,
             psc,
+            airframe,
         )
     return out

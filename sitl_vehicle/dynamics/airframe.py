@@ -19,7 +19,7 @@ A CCW rotor (seen from above) pushes the body clockwise, i.e. positive NED yaw.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 
 @dataclass(frozen=True)
@@ -89,3 +89,23 @@ class Airframe:
 
 
 IRIS = Airframe()
+
+#: The Iris with the drag of ArduPilot's own SITL quadrotor (its default ``quad`` frame), which the
+#: ArduCopter GUIDED position control (``guided_psc.py``) is fitted against: that vehicle cruises at 7 m/s
+#: pitched 18.7 deg (ArduCopter's ATT records), a drag of g tan(18.7 deg) = 3.3 m/s^2 against the Iris's
+#: 2.15, so both drag coefficients are the Iris's times 1.53.  Measured at that one speed only: the split
+#: between the linear and quadratic parts is the Iris's, not a measurement.  The drag is what the
+#: velocity integrator must build up after a speed change, so it sets how long the vehicle trails its
+#: target in the first seconds of a cruise (``bench/guided_response.py``).
+ARDUCOPTER_SITL_QUAD = replace(IRIS, drag_linear=(0.383, 0.383, 0.35), drag_quadratic=(0.046, 0.046, 0.05))
+
+
+def airframe_for(position_control: str) -> Airframe:
+    """The airframe flown under a position control (``sitl-vehicle --position-control``): the Iris under
+    the cascade, ArduPilot's SITL quadrotor's drag under ArduCopter's GUIDED control, whose closed loop,
+    drag included, stands for ArduCopter SITL's."""
+    if position_control == "cascade":
+        return IRIS
+    if position_control == "arducopter":
+        return ARDUCOPTER_SITL_QUAD
+    raise ValueError(f"position control {position_control!r}: expected cascade or arducopter")

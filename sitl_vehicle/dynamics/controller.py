@@ -231,10 +231,6 @@ class FlightController:
     ) -> None:
         """Follow this target from now on (NED m, m/s, m/s^2, rad, rad/s); None = not controlled."""
         self.has_pos = pos is not None
-        # A position target that asks for no horizontal motion (no velocity or acceleration, or zero ones
-        # horizontally: a hold, a vertical ramp) is flown as a move to the point (guided_psc.py).
-        still = all(abs(x) < 1e-9 for x in (*(vel or (0.0, 0.0))[:2], *(acc or (0.0, 0.0))[:2]))
-        self.pos_only = pos is not None and still
         self.t_pos = tuple(pos) if pos is not None else (0.0, 0.0, 0.0)
         self.t_vel = tuple(vel) if vel is not None else (0.0, 0.0, 0.0)
         self.t_acc = tuple(acc) if acc is not None else (0.0, 0.0, 0.0)
@@ -267,7 +263,6 @@ class FlightController:
                 b.az,
                 mass,
                 dt,
-                self.pos_only,
             )
             self._thrust_and_attitude(fx, fy, fz, self.psc.lean_limited, yaw_r, dt)
             return

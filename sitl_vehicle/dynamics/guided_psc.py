@@ -20,12 +20,12 @@ target propagated kinematically, see ``controller.py``) and the vehicle's ``(p, 
        a_t <- a_t + clamp(a_s - a_t, J dt),   v_t <- v_t + a_t dt,   p_t <- p_t + v_t dt
 
    with ``k_sv = J / A`` (the shaping's velocity time constant is that of the jerk limit) and
-   ``k_sp = SHAPE_POS_RATIO k_sv`` (0.005: a command with a velocity is followed by its velocity, and a
-   position gap closes only slowly) or, for a position command asking no horizontal
-   velocity or acceleration (a hold, a landing, the GUID_TIMEOUT stop), ``SHAPE_POS_ONLY_RATIO k_sv``
-   (0.25).  A step in the commanded acceleration reaches the target only at
-   ``J``: a 2 m/s^2 step takes 0.4 s, the target falls about 0.4 m/s behind and makes it up slowly; a
-   position-only target (GUID_TIMEOUT) is approached at up to ``A`` with jerk-limited onsets.
+   ``k_sp = SHAPE_POS_RATIO k_sv`` (1/s).  A step in the commanded acceleration reaches the target only at
+   ``J``: a 2 m/s^2 step takes 0.4 s.  A gap between the commanded position and the target (the
+   coordination moves the commanded position off its velocity's integral; a position-only target, the
+   GUID_TIMEOUT stop) closes at up to ``A/2`` with jerk-limited onsets: ArduCopter SITL closes half of a
+   2 m step ahead in its commanded position at 7 m/s in 1.3 s and 90 % in 2.1 s, this model in 1.32 s and
+   2.02 s.
 2. **Position P** (PSC_POSXY_P, PSC_POSZ_P): ``v_r = v_t + sqrt_ctrl(p_t - p; Kp, A)``, the horizontal
    norm limited to WPNAV_SPEED, the vertical to WPNAV_SPEED_UP / WPNAV_SPEED_DN.
 3. **Velocity PID** (PSC_VELXY_P/I/D, PSC_VELXY_IMAX, PSC_VELXY_FLTE/FLTD): the error ``e = v_r - v``
@@ -47,13 +47,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: k_sp / k_sv for a position + velocity command: the shaping all but leaves the gap between its target and
-#: the commanded position to the command's own velocity (fitted to ArduCopter SITL's slow recovery of
-#: the lag a 2 m/s^2 ramp leaves: about 0.3 m RMS over the next 6 s of cruise).
-SHAPE_POS_RATIO = 0.005
-#: k_sp / k_sv for a position-only command (a move to a point, the GUID_TIMEOUT stop): ArduCopter SITL
-#: flies back 12 m at up to about 4 m/s.
-SHAPE_POS_ONLY_RATIO = 0.25
+#: k_sp / k_sv: the target closes a gap to the commanded position at 1/s (fitted to ArduCopter SITL's
+#: closing of a 2 m step, ``bench/guided_response.py``).
+SHAPE_POS_RATIO = 0.5
 
 
 @dataclass(frozen=True)
@@ -145,7 +141,7 @@ class GuidedPositionControl:
         self.ef = [0.0, 0.0, 0.0]
         self.df = [0.0, 0.0]
 
-    def _shape(self, pc: tuple | None, vc: tuple, ac: tuple, p: tuple, pos_only: bool, dt: float) -> None:
+    def _shape(self, pc: tuple | None, vc: tuple, ac: tuple, p: tuple, dt: float) -> None:
         """Step 1: move the internal target towards the command within A and J."""
         q = self.params
         pt, vt, at = self.pt, self.vt, self.at
@@ -154,8 +150,7 @@ class GuidedPositionControl:
         # horizontal
         a_lim, j = q.accel_xy, q.jerk_xy
         ksv = j / a_lim
-        ratio = SHAPE_POS_ONLY_RATIO if pos_only else SHAPE_POS_RATIO
-        ksp = ratio * ksv
+        ksp = SHAPE_POS_RATIO * ksv
         vsx, vsy = vc[0], vc[1]
         if pc is not None:
             ex, ey = pc[0] - pt[0], pc[1] - pt[1]
@@ -194,16 +189,15 @@ class GuidedPositionControl:
         az_meas: float,
         mass: float,
         dt: float,
-        pos_only: bool = False,
     ) -> tuple[float, float, float]:
         """The NED force (N) the rotors must produce now, for the command ``(pc, vc, ac)`` (``pc`` None:
-        velocity only; ``pos_only``: no velocity given) and the vehicle at ``p``, ``v`` with measured vertical
+        velocity only) and the vehicle at ``p``, ``v`` with measured vertical
         acceleration ``az_meas``."""
         q = self.params
         g = self.gravity
         if not self.engaged:
             self._engage(p, v)
-        self._shape(pc, vc, ac, p, pos_only, dt)
+        self._shape(pc, vc, ac, p, dt)
         pt, vt, at = self.pt, self.vt, self.at
         # 2. position P -> velocity reference
         ex, ey = pt[0] - p[0], pt[1] - p[1]

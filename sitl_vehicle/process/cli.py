@@ -37,6 +37,7 @@ from sitl_vehicle.autopilot.params import ParamTable, psc_params
 from sitl_vehicle.autopilot.personality import Personality
 from sitl_vehicle.autopilot.state_machine import Autopilot, AutopilotConfig, FlightStack
 from sitl_vehicle.autopilot.telemetry import Home
+from sitl_vehicle.dynamics.airframe import airframe_for
 from sitl_vehicle.dynamics.controller import ControllerLimits
 from sitl_vehicle.dynamics.vehicle import Vehicle
 from sitl_vehicle.dynamics.wind import WindModel
@@ -158,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         personality = Personality(args.personality)
         params = ParamTable(personality.name, sysid)
         psc = psc_params(params) if args.position_control == "arducopter" else None
-        vehicle = Vehicle(wind=wind, limits=controller_limits(params), psc=psc)
+        airframe = airframe_for(args.position_control)
+        vehicle = Vehicle(airframe, wind=wind, limits=controller_limits(params), psc=psc)
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))
         stack = FlightStack(vehicle, autopilot)
         key = read_key_file(args.signing_key_file) if args.signing_key_file else None

@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sitl_vehicle.autopilot.params import ParamTable, psc_params
+from sitl_vehicle.dynamics.airframe import airframe_for
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl, PscParams, sqrt_ctrl
 from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle
 
@@ -68,14 +69,46 @@ def _line(v: Vehicle, accel: float) -> float:
     return 0.5 * accel * 3.0**2 - v.position_ned[0]
 
 
+def _arducopter() -> Vehicle:
+    return Vehicle(airframe_for("arducopter"), psc=PscParams())
+
+
 def test_arducopter_model_lags_a_ramp_as_arducopter_does_and_the_cascade_does_not():
     # ArduCopter SITL: about 0.4-0.6 m behind while accelerating at 2 m/s^2 (bench/guided_response.py)
-    assert 0.3 < _line(Vehicle(psc=PscParams()), 2.0) < 0.8
+    assert 0.3 < _line(_arducopter(), 2.0) < 0.8
     assert abs(_line(Vehicle(), 2.0)) < 0.15
 
 
+def _gap_closing(v: Vehicle, gap: float = 2.0) -> tuple[float, float]:
+    """Seconds until half / 90 % of a ``gap`` step ahead in the commanded position is closed, cruising
+    north at 7 m/s (the command's velocity unchanged by the step)."""
+    p0 = np.array([0.0, 0.0, -10.0])
+    v.physics.set_state(position=p0, velocity=np.array([7.0, 0, 0]), motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    dt, k_step, err0, out = 0.02, 500, 0.0, []
+    for k in range(1000):  # the step at 10 s, recorded to 20 s
+        step = gap if k >= k_step else 0.0
+        ref = 7.0 * k * dt + step
+        v.set_setpoint(Setpoint(pos=p0 + [ref, 0, 0], vel=np.array([7.0, 0, 0]), acc=np.zeros(3), yaw=0.0))
+        v.step(dt)
+        err = v.position_ned[0] - (7.0 * (k + 1) * dt + step)
+        if k == k_step - 1:
+            err0 = err
+        if k >= k_step and len(out) < 2 and err - err0 >= gap * ((0.5, 0.9)[len(out)] - 1.0):
+            out.append((k + 1 - k_step) * dt)
+    out += [math.inf] * (2 - len(out))  # never closed
+    return out[0], out[1]
+
+
+def test_arducopter_model_closes_a_position_gap_as_arducopter_does():
+    # ArduCopter SITL: half of a 2 m step ahead closed in 1.3 s, 90 % in 2.1 s (bench/guided_response.py);
+    # a target that keeps to the command's velocity and leaves the gap (as a slow shaping would) fails
+    half, ninety = _gap_closing(_arducopter())
+    assert 1.0 < half < 1.7 and 1.6 < ninety < 2.6
+
+
 def test_guid_timeout_stop_returns_to_the_propagated_point():
-    v = Vehicle(psc=PscParams())
+    v = _arducopter()
     p0 = np.array([0.0, 0.0, -10.0])
     v.physics.set_state(position=p0, velocity=np.array([7.0, 0, 0]), motors=(v.airframe.hover_command,) * 4)
     v.set_motors_armed(True)
