@@ -2,8 +2,8 @@
 one row of summary figures per point.
 
     etc-fleet sweep SCENARIO [--set FIELD=VALUES]... [--seeds N|S,S,...] [--comm etc|periodic:HZ]...
-                    [--vehicles sitl|prescribed] [--jobs N] [--out DIR] [--resume]
-                    [--margin S] [--refresh S] [--feedforward pace|full|none] [--quiet]
+                    [--vehicles sitl|prescribed] [--jobs N | --scheduler tcp://HOST:PORT]
+                    [--out DIR] [--resume] [--margin S] [--refresh S] [--feedforward pace|full|none] [--quiet]
 
 A **point** is one value of every ``--set`` field, one ``--comm`` and one seed; the grid is their product
 (the first ``--set`` varies slowest, the seed fastest).  ``VALUES`` is a comma list of TOML values
@@ -23,7 +23,9 @@ run, with any ``--jobs``.
 Each point flies :func:`etc_agent.fleet.inprocess.run_inprocess` (:func:`fly_point`, as ``etc-fleet run
 --inprocess`` does: the SITL vehicle cores from the run-up, or the prescribed-error followers from t = 0),
 in ``--jobs`` worker processes (:class:`concurrent.futures.ProcessPoolExecutor`, forked on Linux, spawned
-elsewhere; ``--jobs 1`` flies in this process).  The output folder::
+elsewhere; ``--jobs 1`` flies in this process), or with ``--scheduler`` on the workers of a Dask
+distributed cluster (:mod:`etc_agent.fleet.sweep_dask`, the same function on the same arguments: the same
+rows).  The output folder::
 
     sweep.json      {"format", "scenario", "scenario_sha256", "settings", "fields", "rows": [...]}
     sweep.csv       the same rows, one column per key (lists as JSON text, None as an empty cell)
@@ -517,11 +519,20 @@ def _pool_context():
 
 
 def run_points(
-    doc: dict, points: Sequence[Point], settings: Settings, jobs: int = 1, path: str = "<sweep>"
+    doc: dict,
+    points: Sequence[Point],
+    settings: Settings,
+    jobs: int = 1,
+    path: str = "<sweep>",
+    scheduler: str | None = None,
 ) -> Iterator[Outcome]:
-    """Fly ``points``, yielding each :class:`Outcome` as it completes: in this process for ``jobs`` 1, else in
-    a pool of ``jobs`` worker processes.  The pool's workers start here, before the caller starts any
-    thread of its own (a progress bar's), since a forked worker holds only the forking thread."""
+    """Fly ``points``, yielding each :class:`Outcome` as it completes: on the Dask scheduler at
+    ``scheduler`` when one is given (:mod:`etc_agent.fleet.sweep_dask`; ``jobs`` is then the cluster's
+    business), else in this process for ``jobs`` 1, else in a pool of ``jobs`` worker processes.  The
+    pool's workers start here, before the caller starts any thread of its own (a progress bar's), since a
+    forked worker holds only the forking thread."""
+    if scheduler is not None and points:
+        return _on_scheduler(scheduler, doc, points, settings, path)
     if jobs <= 1 or len(points) <= 1:
         return (_fly_caught(doc, p, settings, path) for p in points)
     pool = ProcessPoolExecutor(max_workers=min(jobs, len(points)), mp_context=_pool_context())
@@ -531,6 +542,28 @@ def run_points(
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     return _completed(pool, futures)
+
+
+def _on_scheduler(
+    address: str, doc: dict, points: Sequence[Point], settings: Settings, path: str
+) -> Iterator[Outcome]:
+    """The points flown by :func:`_fly_caught` in the Dask cluster; a call the cluster itself failed (a
+    worker without the project, one lost too often) is that point's error, as a raising point's is."""
+    from etc_agent.fleet.sweep_dask import SchedulerError, map_completed
+
+    try:
+        done = map_completed(address, _fly_caught, [(doc, p, settings, path) for p in points])
+    except SchedulerError as exc:
+        raise SweepError(str(exc)) from None
+    return _outcomes_of(points, done)
+
+
+def _outcomes_of(points: Sequence[Point], done: Iterator[tuple[int, Any, str | None]]) -> Iterator[Outcome]:
+    try:
+        for k, out, err in done:
+            yield out if err is None else Outcome(points[k], None, err)
+    finally:
+        done.close()  # type: ignore[attr-defined]  # a generator: cancels what is left, closes the client
 
 
 def _completed(pool: ProcessPoolExecutor, todo: set) -> Iterator[Outcome]:
@@ -598,6 +631,7 @@ def run_sweep(
     resume: bool = False,
     progress: bool = True,
     on_outcome: Callable[[Outcome], None] | None = None,
+    scheduler: str | None = None,
 ) -> SweepResult:
     """Check the grid, then fly its pending points into ``out`` (see the module docstring); raises
     :class:`SweepError` with nothing written on a bad grid or folder."""
@@ -619,11 +653,12 @@ def run_sweep(
         check_resume(existing, head)
         rows = list(existing["rows"])
     todo = pending(points, rows, fields)
+    w0 = time.perf_counter()
+    # the workers start (or the scheduler answers) before the bar and before anything is written
+    outcomes = run_points(doc, todo, settings, jobs, str(scenario), scheduler)
     out.mkdir(parents=True, exist_ok=True)
     (out / "scenario.toml").write_text(text, encoding="utf-8")
     failed: list[Outcome] = []
-    w0 = time.perf_counter()
-    outcomes = run_points(doc, todo, settings, jobs, str(scenario))  # the workers start before the bar
     bar = None
     if progress:
         from tqdm import tqdm
@@ -676,6 +711,12 @@ def add_sweep_commands(sub: argparse._SubParsersAction) -> None:
         "--vehicles", choices=VEHICLE_MODELS, default="sitl", help="SITL cores or perfect followers"
     )
     s.add_argument("--jobs", type=int, default=None, help="worker processes (default: every core)")
+    s.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="fly the points on this Dask distributed scheduler's workers instead (the [dask] extra)",
+    )
     s.add_argument("--out", type=Path, default=None, help="output folder (default runs/sweep-<name>-<time>)")
     s.add_argument("--resume", action="store_true", help="skip the points already in --out")
     s.add_argument("--margin", type=float, default=2.0, help="mission s flown after t_f (default 2)")
@@ -700,6 +741,8 @@ def run_command(args: argparse.Namespace) -> int:
             raise SweepError("--resume needs --out DIR (the folder to go on with)")
         if args.jobs is not None and args.jobs < 1:
             raise SweepError(f"--jobs {args.jobs}: expected N >= 1")
+        if args.jobs is not None and args.scheduler is not None:
+            raise SweepError("--jobs with --scheduler: the scheduler's workers fly the points; give one")
         axes = [parse_set(t) for t in args.sets]
         seeds = parse_seeds(args.seeds)
         settings = Settings(args.vehicles, args.margin, args.refresh, args.feedforward)
@@ -713,6 +756,7 @@ def run_command(args: argparse.Namespace) -> int:
             jobs=args.jobs or default_jobs(),
             resume=args.resume,
             progress=not args.quiet,
+            scheduler=args.scheduler,
         )
     except SweepError as exc:
         print(f"etc-fleet sweep: {exc}", file=sys.stderr)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import sys
 
 import pytest
 import tomli_w
@@ -129,6 +130,29 @@ def test_a_bad_comm_and_a_bad_seeds_exit_2(scenario_file, tmp_path, capsys):
     assert main(["sweep", str(scenario_file), "--comm", "periodic:0", "--out", str(out)]) == 2
     assert main(["sweep", str(scenario_file), "--seeds", "x", "--out", str(out)]) == 2
     assert "periodic:0" in capsys.readouterr().err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [
+        (["--scheduler", "127.0.0.1:8786"], "expected a Dask scheduler address tcp://HOST:PORT"),
+        (["--scheduler", "tcp://127.0.0.1"], "expected a Dask scheduler address tcp://HOST:PORT"),
+        (["--scheduler", "tcp://127.0.0.1:8786", "--jobs", "2"], "--jobs with --scheduler"),
+    ],
+)
+def test_a_bad_scheduler_exits_2_and_writes_nothing(scenario_file, tmp_path, capsys, extra, named):
+    out = tmp_path / "out"
+    assert main(["sweep", str(scenario_file), *extra, "--out", str(out), "--quiet"]) == 2
+    assert named in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_without_dask_a_scheduler_says_what_to_install(scenario_file, tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if it were not installed
+    out = tmp_path / "out"
+    assert main(["sweep", str(scenario_file), "--scheduler", "tcp://127.0.0.1:8786", "--out", str(out)]) == 2
+    assert "pip install -e '.[dask]'" in capsys.readouterr().err
     assert not out.exists()
 
 
