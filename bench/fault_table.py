@@ -4,8 +4,15 @@ arrival spread, messages and data lost.
     .venv/bin/python bench/fault_table.py [--skip-processes]
 
 * a lossy, delayed gate (20% loss, 50 ms delay; seeds 1-4, means), plain ETC against the robust mode
-  (``--refresh 0.25``) and the 100 Hz baseline, in process (``etc_agent.fleet.fault_sim``);
-* vehicle 3 cut off (no edge in or out) for 3 s from t = 5 s while a headwind holds it back, in process;
+  (``--refresh 0.25``) and the 100 Hz baseline, in process: the sweeps of ``bench/faults.py``;
+* vehicle 3 cut off (no edge in or out) for 3 s from t = 5 s while it is pushed 2 m back, against the
+  same push without the cut, in process, every initial offset zero: the sweep (same code, same rows) ::
+
+      etc-fleet sweep scenarios/paper_5uav.toml --vehicles prescribed --margin 1 \
+          --set 'vehicles[0].initial_offset=[0,0,0]' ... --set 'vehicles[4].initial_offset=[0,0,0]' \
+          --fault push:3:5:8:0,-2,0 --fault partition:3:5:8+push:3:5:8:0,-2,0
+
+  (the peaks are those of ``gamma_spread_peak_by_s``: seconds 5-8 and 14 on);
 * as real processes at speedup 2 (etc_agent/lab/faults.py, the fault tests' own harness):
   agent 3 and then the gate killed with SIGKILL at t = 6 s and 12 s under ``--restart-agents
   --restart-gate --refresh 0.5``; the launcher interrupted with SIGINT (Ctrl-C) at t = 4 s.
@@ -29,9 +36,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import PAPER, machine_note, table  # noqa: E402
-from bench.faults import lossy_means  # noqa: E402
-from etc_agent.fleet.fault_sim import calm, held_back_run, with_partition  # noqa: E402
+from bench.common import PAPER, load_doc, machine_note, table  # noqa: E402
+from bench.faults import lossy_sweep, seed_means  # noqa: E402
+from etc_agent.fleet.sweep import Axis, Settings, default_jobs, expand_grid, run_points  # noqa: E402
 from etc_agent.lab.faults import (  # noqa: E402
     fly_interrupted,
     fly_with_a_cut_link,
@@ -40,7 +47,6 @@ from etc_agent.lab.faults import (  # noqa: E402
     ticks,
 )
 from etc_agent.records.agent_log import EndRecord, read_agent_log  # noqa: E402
-from network.scenario import load_scenario  # noqa: E402
 
 HEADERS = ("fault", "what happened", "arrival spread ms", "messages (deliveries)", "data lost")
 
@@ -49,14 +55,17 @@ def ms(x: float | None) -> str:
     return "-" if x is None else f"{1e3 * x:.1f}"
 
 
-def lossy_rows() -> list[list]:
+def lossy_rows(jobs: int) -> list[list]:
+    net = (0.2, 0.05, 0.0, [1, 2, 3, 4], jobs)
+    plain = lossy_sweep(["etc", "periodic:100"], 0.0, *net)
+    robust = lossy_sweep(["etc"], 0.25, *net)
     rows = []
-    for label, comm, refresh in (
-        ("plain ETC", "etc", 0.0),
-        ("ETC + refresh 0.25 s", "etc", 0.25),
-        ("periodic 100 Hz", "periodic:100", 0.0),
+    for label, seeds in (
+        ("plain ETC", plain["etc"]),
+        ("ETC + refresh 0.25 s", robust["etc"]),
+        ("periodic 100 Hz", plain["periodic:100"]),
     ):
-        m = lossy_means(comm, refresh, 0.2, 0.05, 0.0, [1, 2, 3, 4])
+        m = seed_means(seeds)
         arrived = "all arrive" if m["all_arrived"] == 1.0 else "NOT ALL ARRIVE"
         rows.append(
             [
@@ -70,20 +79,35 @@ def lossy_rows() -> list[list]:
     return rows
 
 
-def partition_row() -> list:
-    still = calm(load_scenario(PAPER))
-    _, t, connected = held_back_run(still, 3)
-    run, t, spread = held_back_run(with_partition(still, 3, 5.0, 8.0), 3)
+#: The partition sweep: every initial offset zero, vehicle 3 pushed back, with and without the cut.
+PUSH = "push:3:5:8:0,-2,0"
+CUT = f"partition:3:5:8+{PUSH}"
 
-    def peak(x: np.ndarray, a: float, b: float) -> float:
-        return float(x[(t >= a) & (t < b)].max())
 
+def partition_row(jobs: int) -> list:
+    calm = [Axis(f"vehicles[{k}].initial_offset", ([0.0, 0.0, 0.0],)) for k in range(5)]
+    points = expand_grid(calm, faults=(PUSH, CUT))
+    rows = {}
+    for o in run_points(load_doc(PAPER), points, Settings("prescribed", 1.0), jobs, str(PAPER)):
+        if o.row is None:
+            raise RuntimeError(f"point {o.point.label()} failed:\n{o.error}")
+        rows[o.point.fault] = o.row
+
+    def peak(row: dict, first_s: int, last_s: int = 10**6) -> float:
+        """The gamma spread's peak over mission seconds first_s..last_s (the row's per-second peaks)."""
+        k, out = first_s, []
+        while k <= last_s and f"gamma_spread_peak_by_s.{k}" in row:
+            out.append(row[f"gamma_spread_peak_by_s.{k}"])
+            k += 1
+        return max(out)
+
+    cut, connected = rows[CUT], rows[PUSH]
     return [
         "vehicle 3 cut off (no edge) for t = 5-8 s while held 2 m back",
-        f"peak gamma spread {peak(spread, 5.0, 8.5):.3f} (connected: {peak(connected, 5.0, 8.5):.3f}); "
-        f"its owed sample goes out on the first active edge; {peak(spread, 14.0, 20.0):.3f} after t = 14 s",
-        ms(run.summary["arrival_spread_s"]),
-        str(run.summary["deliveries"]),
+        f"peak gamma spread {peak(cut, 5, 8):.3f} (connected: {peak(connected, 5, 8):.3f}); "
+        f"its owed sample goes out on the first active edge; {peak(cut, 14):.3f} after t = 14 s",
+        ms(cut["arrival_spread_s"]),
+        str(cut["deliveries"]),
         "n/a",
     ]
 
@@ -180,8 +204,9 @@ def link_and_peer_rows(tmp: Path) -> list[list]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--skip-processes", action="store_true", help="only the in-process faults")
+    ap.add_argument("--jobs", type=int, default=default_jobs(), help="sweep worker processes (every core)")
     args = ap.parse_args()
-    rows = lossy_rows() + [partition_row()]
+    rows = lossy_rows(args.jobs) + [partition_row(args.jobs)]
     if not args.skip_processes:
         with tempfile.TemporaryDirectory(prefix="bench_faults_") as tmp:
             rows += process_rows(Path(tmp))

@@ -1,12 +1,14 @@
-"""``etc-fleet sweep``: fly a scenario in process over a grid of its fields, seeds and communication modes,
-one row of summary figures per point.
+"""``etc-fleet sweep``: fly a scenario in process over a grid of its fields, seeds, communication modes and
+injected faults, one row of summary figures per point.
 
     etc-fleet sweep SCENARIO [--set FIELD=VALUES]... [--seeds N|S,S,...] [--comm etc|periodic:HZ]...
+                    [--fault none|partition:VID:T0:T1|push:VID:T0:T1:X,Y,Z[+...]]...
                     [--vehicles sitl|prescribed] [--jobs N | --scheduler tcp://HOST:PORT]
                     [--out DIR] [--resume] [--margin S] [--refresh S] [--feedforward pace|full|none] [--quiet]
 
-A **point** is one value of every ``--set`` field, one ``--comm`` and one seed; the grid is their product
-(the first ``--set`` varies slowest, the seed fastest).  ``VALUES`` is a comma list of TOML values
+A **point** is one value of every ``--set`` field, one ``--comm``, one ``--fault``
+(:func:`etc_agent.fleet.fault_sim.parse_fault`; default none) and one seed; the grid is their product (the
+first ``--set`` varies slowest, the seed fastest).  ``VALUES`` is a comma list of TOML values
 (``0.005,0.01,0.03``; ``[0,2,0],[0,4,0]``; a bare word is a string) or a range ``A:B:N`` (N values,
 linspace, A and B included) or ``A:B:N:log`` (geomspace).  ``FIELD`` is the dotted path of a scenario
 field as the scenario's own error messages write it (``coordination.threshold.c1``, ``network.loss``,
@@ -31,11 +33,14 @@ rows).  The output folder::
     sweep.csv       the same rows, one column per key (lists as JSON text, None as an empty cell)
     scenario.toml   the scenario document the points override
 
-A row (:func:`row_of`): ``seed``, ``comm``, each ``--set`` field, ``vehicles``, then every figure of the
-run's summary (:func:`etc_agent.records.summary.summarize`) flattened (:func:`flatten`): a per-vehicle list
-``events`` becomes ``events.1`` .. ``events.N`` by vehicle id.  Both files are rewritten after every point,
-so an interrupted sweep keeps what it flew; ``--resume`` skips the points already in ``sweep.json``
-(:func:`pending`) and refuses a folder swept with another scenario, other settings or other fields.
+A row (:func:`row_of`): ``seed``, ``comm``, ``fault``, each ``--set`` field, ``vehicles``, then every figure
+of the run's summary (:func:`etc_agent.records.summary.summarize`) and of
+:func:`etc_agent.fleet.fault_sim.point_figures` (estimate mismatch, the gate's counters, the gamma spread's
+peak per mission second) flattened (:func:`flatten`): a per-vehicle list ``events`` becomes ``events.1`` ..
+``events.N`` by vehicle id, a table ``gate`` becomes ``gate.delivered``, ...  Both files are rewritten after
+every point, so an interrupted sweep keeps what it flew; ``--resume`` skips the points already in
+``sweep.json`` (:func:`pending`) and refuses a folder swept with another scenario, other settings or other
+fields.
 
 Pure: the grid (:func:`parse_set`, :func:`parse_values`, :func:`expand_grid`), the override
 (:func:`apply_point`, :func:`set_field`), the check (:func:`check_grid`), the rows (:func:`flatten`,
@@ -71,6 +76,14 @@ import numpy as np
 from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.coordination.setpoint_limits import FEEDFORWARD_MODES
 from etc_agent.coordination.trigger import parse_comm
+from etc_agent.fleet.fault_sim import (
+    MismatchMeter,
+    fault_problems,
+    parse_fault,
+    point_figures,
+    pushed_vehicles,
+    with_faults,
+)
 from etc_agent.fleet.inprocess import prescribed_vehicles, run_inprocess, sitl_vehicles
 from network.scenario import ScenarioError, parse_scenario
 
@@ -79,7 +92,7 @@ VEHICLE_MODELS = ("sitl", "prescribed")
 #: The scenario fields a seed sets (see the module docstring).
 SEED_FIELDS = ("wind.turbulence_seed", "network.seed")
 #: The row's own columns before the ``--set`` fields and the figures.
-POINT_COLUMNS = ("seed", "comm")
+POINT_COLUMNS = ("seed", "comm", "fault")
 #: Summary keys left out of a row: the same for every point of a sweep, or the point's own ``comm``.
 DROPPED_KEYS = ("mode", "comm")
 
@@ -99,20 +112,26 @@ class Axis:
 
 @dataclass(frozen=True)
 class Point:
-    """One point of the grid: a value per swept field, a communication mode and a seed (None: the
-    scenario's own seeds)."""
+    """One point of the grid: a value per swept field, a communication mode, a fault
+    (:func:`etc_agent.fleet.fault_sim.parse_fault`) and a seed (None: the scenario's own seeds)."""
 
     params: tuple[tuple[str, Any], ...]
     comm: str = "etc"
     seed: int | None = None
+    fault: str = "none"
 
     def key(self) -> str:
         """The point's identity in the output (canonical JSON; equal points have equal keys)."""
-        return json.dumps({"params": dict(self.params), "comm": self.comm, "seed": self.seed}, sort_keys=True)
+        return json.dumps(
+            {"params": dict(self.params), "comm": self.comm, "fault": self.fault, "seed": self.seed},
+            sort_keys=True,
+        )
 
     def label(self) -> str:
         """A short human-readable form, for messages."""
         parts = [f"{f}={json.dumps(v)}" for f, v in self.params] + [f"comm={self.comm}"]
+        if self.fault != "none":
+            parts.append(f"fault={self.fault}")
         if self.seed is not None:
             parts.append(f"seed={self.seed}")
         return " ".join(parts)
@@ -236,10 +255,13 @@ def parse_seeds(text: str | None) -> tuple[int | None, ...]:
 
 
 def expand_grid(
-    axes: Sequence[Axis], comms: Sequence[str] = ("etc",), seeds: Sequence[int | None] = (None,)
+    axes: Sequence[Axis],
+    comms: Sequence[str] = ("etc",),
+    seeds: Sequence[int | None] = (None,),
+    faults: Sequence[str] = ("none",),
 ) -> list[Point]:
-    """Every point of the grid: the product of the axes' values, the comms and the seeds, in that order
-    (the first axis slowest, the seed fastest)."""
+    """Every point of the grid: the product of the axes' values, the comms, the faults and the seeds, in
+    that order (the first axis slowest, the seed fastest)."""
     fields = [a.field for a in axes]
     dup = sorted({f for f in fields if fields.count(f) > 1})
     if dup:
@@ -253,8 +275,9 @@ def expand_grid(
     out = []
     for values in itertools.product(*(a.values for a in axes)):
         for comm in comms:
-            for seed in seeds:
-                out.append(Point(tuple(zip(fields, values, strict=True)), comm, seed))
+            for fault in faults:
+                for seed in seeds:
+                    out.append(Point(tuple(zip(fields, values, strict=True)), comm, seed, fault))
     return out
 
 
@@ -308,10 +331,17 @@ def apply_point(doc: dict, point: Point) -> dict:
 
 
 def check_grid(
-    doc: dict, axes: Sequence[Axis], comms: Sequence[str], points: Sequence[Point], path: str
+    doc: dict,
+    axes: Sequence[Axis],
+    comms: Sequence[str],
+    points: Sequence[Point],
+    path: str,
+    faults: Sequence[str] = ("none",),
+    vehicles: str = "sitl",
 ) -> None:
-    """Every value of every axis, every comm and every point parsed as the scenario parser would, before
-    anything flies; raises :class:`SweepError` naming every bad ``--set`` value (with the parser's reason)."""
+    """Every value of every axis, every comm, every fault (for ``--vehicles vehicles``) and every point
+    parsed as the scenario parser would, before anything flies; raises :class:`SweepError` naming every bad
+    ``--set`` value (with the parser's reason), comm or fault."""
     try:
         base = parse_scenario(copy.deepcopy(doc), path)
     except ScenarioError as exc:
@@ -329,6 +359,11 @@ def check_grid(
     for comm in comms:
         try:
             parse_comm(comm, base.coordination.threshold)
+        except ValueError as exc:
+            problems.append(str(exc))
+    for fault in faults:
+        try:
+            problems.extend(fault_problems(parse_fault(fault), base, vehicles))
         except ValueError as exc:
             problems.append(str(exc))
     if problems:
@@ -366,7 +401,7 @@ def flatten(figures: dict, prefix: str = "") -> dict[str, Any]:
 
 def row_of(point: Point, settings: Settings, summary: dict) -> dict[str, Any]:
     """The point's row: ``seed``, ``comm``, its fields, ``vehicles``, then the summary flattened."""
-    row: dict[str, Any] = {"seed": point.seed, "comm": point.comm}
+    row: dict[str, Any] = {"seed": point.seed, "comm": point.comm, "fault": point.fault}
     row.update(point.params)
     row["vehicles"] = settings.vehicles
     for k, v in flatten({k: v for k, v in summary.items() if k not in DROPPED_KEYS}).items():
@@ -375,8 +410,9 @@ def row_of(point: Point, settings: Settings, summary: dict) -> dict[str, Any]:
 
 
 def point_of_row(row: dict, fields: Sequence[str]) -> Point:
-    """The point a row was flown for (``fields``: the sweep's ``--set`` fields)."""
-    return Point(tuple((f, row[f]) for f in fields), row["comm"], row["seed"])
+    """The point a row was flown for (``fields``: the sweep's ``--set`` fields; a row without ``fault``
+    is of a sweep from before faults: none)."""
+    return Point(tuple((f, row[f]) for f in fields), row["comm"], row["seed"], row.get("fault", "none"))
 
 
 def per_vehicle(row: dict, figure: str) -> list[Any]:
@@ -468,8 +504,11 @@ def csv_text(rows: Sequence[dict]) -> str:
 
 # -- one point (the in-process fleet) --------------------------------------------------------------------
 def fly_point(doc: dict, point: Point, settings: Settings, path: str = "<sweep>") -> dict[str, Any]:
-    """Fly one point with :func:`etc_agent.fleet.inprocess.run_inprocess` and return its row."""
-    sc = parse_scenario(apply_point(doc, point), path)
+    """Fly one point with :func:`etc_agent.fleet.inprocess.run_inprocess`, its fault injected
+    (:mod:`etc_agent.fleet.fault_sim`), and return its row: the summary and
+    :func:`etc_agent.fleet.fault_sim.point_figures`."""
+    faults = parse_fault(point.fault)
+    sc = with_faults(parse_scenario(apply_point(doc, point), path), faults)
     agents = {
         v.id: AgentCore(sc, v.id, point.comm, refresh_s=settings.refresh_s, feedforward=settings.feedforward)
         for v in sc.vehicles
@@ -478,9 +517,12 @@ def fly_point(doc: dict, point: Point, settings: Settings, path: str = "<sweep>"
         t0 = -(max(a.runup.duration for a in agents.values()) + 1.0)
         models = sitl_vehicles(sc, agents, t0)
     else:
-        t0, models = 0.0, prescribed_vehicles(sc)
-    run = run_inprocess(sc, models, point.comm, t_start=t0, agents=agents, margin_s=settings.margin_s)
-    return row_of(point, settings, run.summary)
+        t0, models = 0.0, pushed_vehicles(sc, prescribed_vehicles(sc), faults)
+    meter = MismatchMeter.for_scenario(sc)
+    run = run_inprocess(
+        sc, models, point.comm, t_start=t0, agents=agents, margin_s=settings.margin_s, on_tick=meter
+    )
+    return row_of(point, settings, {**run.summary, **point_figures(run, meter)})
 
 
 @dataclass
@@ -632,6 +674,7 @@ def run_sweep(
     progress: bool = True,
     on_outcome: Callable[[Outcome], None] | None = None,
     scheduler: str | None = None,
+    faults: Sequence[str] = ("none",),
 ) -> SweepResult:
     """Check the grid, then fly its pending points into ``out`` (see the module docstring); raises
     :class:`SweepError` with nothing written on a bad grid or folder."""
@@ -640,8 +683,8 @@ def run_sweep(
         doc = tomllib.loads(text)
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise SweepError(f"scenario {scenario}: {exc}") from None
-    points = expand_grid(axes, comms, seeds)
-    check_grid(doc, axes, comms, points, str(scenario))
+    points = expand_grid(axes, comms, seeds, faults)
+    check_grid(doc, axes, comms, points, str(scenario), faults, settings.vehicles)
     fields = [a.field for a in axes]
     head = header(str(scenario), doc, settings, fields)
     out = Path(out)
@@ -708,6 +751,14 @@ def add_sweep_commands(sub: argparse._SubParsersAction) -> None:
         "--comm", dest="comms", action="append", default=None, help="etc or periodic:HZ (repeatable; etc)"
     )
     s.add_argument(
+        "--fault",
+        dest="faults",
+        action="append",
+        default=None,
+        metavar="SPEC",
+        help="none, partition:VID:T0:T1, push:VID:T0:T1:X,Y,Z (prescribed), joined by + (repeatable; none)",
+    )
+    s.add_argument(
         "--vehicles", choices=VEHICLE_MODELS, default="sitl", help="SITL cores or perfect followers"
     )
     s.add_argument("--jobs", type=int, default=None, help="worker processes (default: every core)")
@@ -757,6 +808,7 @@ def run_command(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=not args.quiet,
             scheduler=args.scheduler,
+            faults=args.faults or ["none"],
         )
     except SweepError as exc:
         print(f"etc-fleet sweep: {exc}", file=sys.stderr)

@@ -3,15 +3,15 @@
     etc-fleet sweep-plot DIR --x FIELD --y FIGURE [--y FIGURE]... [--by FIELD]... [--png PATH]
                          [--logx] [--logy]
 
-Reads ``DIR/sweep.json`` (:mod:`etc_agent.fleet.sweep`).  ``--x`` is a swept field (``--set``), ``seed`` or
-``comm``; each ``--y`` is a row's column (``deliveries``, ``arrival_spread_s``, ``events.3``) or a
-reduction over a per-vehicle figure: ``sum(events)``, ``mean(arrival_s)``, ``max(...)``, ``min(...)``.
-Rows are grouped into one line per value of the ``--by`` fields (default: every other parameter that
-varies across the rows, ``comm`` included); at each x the line goes through the mean over the seeds, the
-band spans their minimum to maximum, and each seed's value is a dot.  A row where the figure is missing
-(a vehicle that never arrived) is left out of its point.  Draws one panel per ``--y`` into ``--png``
-(default ``DIR/sweep_<y>_vs_<x>.png``) and prints its path.  Exit 2 on a missing sweep or an unknown
-column, naming the columns there are.
+Reads ``DIR/sweep.json`` (:mod:`etc_agent.fleet.sweep`).  ``--x`` is a swept field (``--set``), ``seed``,
+``comm`` or ``fault``; each ``--y`` is a row's column (``deliveries``, ``arrival_spread_s``, ``events.3``) or
+a reduction over a per-vehicle figure: ``sum(events)``, ``mean(arrival_s)``, ``max(...)``, ``min(...)``.  Rows
+are grouped into one line per value of the ``--by`` fields (default: every other parameter that varies across
+the rows, ``comm`` and ``fault`` included); at each x the line goes through the mean over the seeds, the band
+spans their minimum to maximum, and each seed's value is a dot.  A row where the figure is missing (a vehicle
+that never arrived) is left out of its point.  Draws one panel per ``--y`` into ``--png`` (default
+``DIR/sweep_<y>_vs_<x>.png``) and prints its path.  Exit 2 on a missing sweep or an unknown column, naming the
+columns there are.
 
 Pure: :func:`figure_value`, :func:`series`, :func:`default_by`; shell: :func:`plot`, :func:`run_plot`.
 """
@@ -75,7 +75,7 @@ def figure_value(row: dict, y: str) -> float | None:
 def default_by(rows: Sequence[dict], fields: Sequence[str], x: str) -> list[str]:
     """The parameters other than ``x`` and ``seed`` that take more than one value across the rows."""
     out = []
-    for f in [*fields, "comm"]:
+    for f in [*fields, "comm", "fault"]:
         if f in (x, "seed"):
             continue
         if len({json.dumps(r.get(f), sort_keys=True) for r in rows}) > 1:
@@ -192,7 +192,7 @@ def add_plot_command(sub: argparse._SubParsersAction) -> None:
     """The ``sweep-plot`` subcommand (of ``etc-fleet``), on the subparsers ``sub``."""
     p = sub.add_parser("sweep-plot", help="draw a sweep's figures against a swept parameter")
     p.add_argument("dir", type=Path, help="the sweep's folder (sweep.json)")
-    p.add_argument("--x", required=True, help="a swept field, seed or comm")
+    p.add_argument("--x", required=True, help="a swept field, seed, comm or fault")
     p.add_argument(
         "--y", action="append", required=True, help="a column, or sum|mean|max|min(FIGURE) (repeatable)"
     )

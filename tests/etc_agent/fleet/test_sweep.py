@@ -13,6 +13,7 @@ import tomli_w
 
 from etc_agent.fleet import sweep as sw
 from etc_agent.fleet.cli import main
+from etc_agent.fleet.fault_sim import Partition, Push, parse_fault
 from etc_agent.fleet.sweep_plot import default_by, figure_value, series
 from network.scenario import parse_scenario
 from tests.etc_agent import conftest
@@ -80,6 +81,73 @@ def test_the_grid_is_the_product_first_axis_slowest_seed_fastest():
         sw.expand_grid([sw.Axis(C1, (0.1,)), sw.Axis(C1, (0.2,))])
     with pytest.raises(sw.SweepError, match="--seeds"):
         sw.expand_grid([sw.Axis("network.seed", (1, 2))], seeds=[1, 2])
+
+
+def test_faults_are_an_axis_between_the_comm_and_the_seed():
+    pts = sw.expand_grid([sw.Axis(C1, (0.01,))], ["etc"], [1, 2], faults=["none", "partition:3:1:2"])
+    assert [(p.fault, p.seed) for p in pts] == [
+        ("none", 1),
+        ("none", 2),
+        ("partition:3:1:2", 1),
+        ("partition:3:1:2", 2),
+    ]
+    assert len({p.key() for p in pts}) == 4
+    old_row = {"seed": 1, "comm": "etc", C1: 0.01}  # a row of a sweep from before faults
+    assert sw.point_of_row(old_row, [C1]) == pts[0]
+
+
+def test_a_fault_spec_reads_partitions_and_pushes_joined_by_plus():
+    assert parse_fault("none") == ()
+    assert parse_fault("partition:3:5:8") == (Partition(3, 5.0, 8.0),)
+    assert parse_fault("partition:3:5:8+push:2:1.5:4:0,-2,0.5") == (
+        Partition(3, 5.0, 8.0),
+        Push(2, 1.5, 4.0, (0.0, -2.0, 0.5)),
+    )
+    for bad, named in (
+        ("cut:3:5:8", "cannot read 'cut:3:5:8'"),
+        ("partition:3:8:5", "0 <= T0 < T1"),
+        ("push:3:5:8:0,1", "cannot read"),
+        ("partition:3:5:8+", "cannot read ''"),
+    ):
+        with pytest.raises(ValueError, match=named):
+            parse_fault(bad)
+
+
+@pytest.mark.parametrize(
+    ("extra", "named"),
+    [
+        (["--fault", "partition:9:1:2"], "--fault partition of vehicle 9: the fleet is [1, 2, 3, 4, 5]"),
+        (
+            ["--fault", "push:3:1:2:0,1,0", "--vehicles", "sitl"],
+            "--fault push: only with --vehicles prescribed",
+        ),
+        (["--fault", "bogus"], "--fault 'bogus': cannot read"),
+    ],
+)
+def test_a_bad_fault_exits_2_naming_it_and_writes_nothing(scenario_file, tmp_path, capsys, extra, named):
+    out = tmp_path / "out"
+    assert main(["sweep", str(scenario_file), *extra, "--out", str(out), "--quiet", "--jobs", "1"]) == 2
+    assert named in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_push_spreads_gamma_in_its_window_and_a_cut_leaves_the_others_estimates_off():
+    doc = line_doc(4.0)
+    for v in doc["vehicles"]:
+        v["initial_offset"] = [0.0, 0.0, 0.0]  # only the fault moves gamma apart
+    push = "push:3:1:3:0,-2,0"
+    none, pushed, cut = (
+        sw.fly_point(doc, sw.Point((), fault=f), FAST) for f in ("none", push, f"partition:3:1:3+{push}")
+    )
+    assert (none["fault"], pushed["fault"]) == ("none", push)
+    by_s = "gamma_spread_peak_by_s"
+    assert [none[f"{by_s}.{k}"] for k in range(5)] == [0.0] * 5 and none["deliveries"] == 0
+    assert pushed[f"{by_s}.0"] == 0.0 and pushed[f"{by_s}.2"] > 0.2  # from t = 1 s on, 2 m behind
+    assert none["gate.dropped_loss"] == 0 and none["estimate_mismatch_max_after_2s"] == 0.0
+    # cut off, vehicle 3's samples reach nobody: its neighbours' estimates of it drift, fewer deliveries
+    assert cut["deliveries"] < pushed["deliveries"]
+    assert cut["estimate_mismatch_max_after_2s"] > 5 * pushed["estimate_mismatch_max_after_2s"]
+    assert cut[f"{by_s}.2"] > pushed[f"{by_s}.2"]
 
 
 # -- the override ----------------------------------------------------------------------------------------
@@ -175,7 +243,7 @@ def test_a_point_gives_the_same_row_every_time_and_the_seed_matters():
     a, b = sw.fly_point(doc, p1, FAST), sw.fly_point(doc, p1, FAST)
     assert a == b
     assert json.dumps(a) == json.dumps(b)
-    assert list(a)[:5] == ["seed", "comm", C1, "vehicles", "t_f"]
+    assert list(a)[:6] == ["seed", "comm", "fault", C1, "vehicles", "t_f"]
     assert a["seed"] == 1 and a[C1] == 0.01 and a["vehicles"] == "prescribed"
     assert len(sw.per_vehicle(a, "events")) == 5 and "mode" not in a
     c = sw.fly_point(doc, sw.Point(((C1, 0.01),), "etc", 2), FAST)
