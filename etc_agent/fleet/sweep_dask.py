@@ -51,18 +51,17 @@ def _distributed():
 
 
 def map_completed(
-    address: str, fn: Callable[..., Any], calls: Sequence[tuple], timeout_s: float | None = None
+    address: str, fn: Callable[..., Any], calls: Sequence[tuple]
 ) -> Iterator[tuple[int, Any, str | None]]:
     """Connect to the scheduler at ``address`` and submit ``fn(*call)`` for every call; the iterator
     returned yields ``(index, result, None)`` or ``(index, None, error text)`` as each completes.  The
     connection and the submission happen before this returns (a scheduler that cannot be reached within
-    ``timeout_s``, default :data:`CONNECT_TIMEOUT_S`, is a :class:`SchedulerError`); stopping the
+    :data:`CONNECT_TIMEOUT_S` is a :class:`SchedulerError`); stopping the
     iterator early (or Ctrl-C) cancels the calls not done and closes the client."""
     check_address(address)
     distributed = _distributed()
     try:
-        timeout = CONNECT_TIMEOUT_S if timeout_s is None else timeout_s
-        client = distributed.Client(address, timeout=f"{timeout}s", set_as_default=False)
+        client = distributed.Client(address, timeout=f"{CONNECT_TIMEOUT_S}s", set_as_default=False)
     except (OSError, TimeoutError) as exc:
         raise SchedulerError(f"--scheduler {address}: cannot reach the scheduler ({exc})") from None
     try:
