@@ -21,12 +21,19 @@ def regenerated(tmp_path_factory):
 
 
 def test_committed_paper_file_is_what_etc_plan_paper_writes(regenerated):
+    """The same problem and the same certified kind of answer: the boundary control points (start and end
+    positions and velocities, the problem's constraints) agree to 1e-3 m, the interior ones need not:
+    SLSQP's path follows the rounding of the BLAS kernels OpenBLAS picks for the CPU (with its AVX-512
+    SkylakeX kernels the file reproduces to 1e-3 m; with an AMD EPYC's default kernels the optimum
+    found lies metres away), and both plans must certify."""
     fresh = load_scenario(regenerated)
     committed = load_scenario(PAPER)
     for a, b in zip(fresh.vehicles, committed.vehicles, strict=True):
-        np.testing.assert_allclose(a.control_points, b.control_points, atol=1e-3)
+        ends = [0, 1, -2, -1]
+        np.testing.assert_allclose(a.control_points[ends], b.control_points[ends], atol=1e-3)
         np.testing.assert_array_equal(a.initial_offset, b.initial_offset)
     assert planner_cli.main(["verify", str(regenerated)]) == 0
+    assert planner_cli.main(["verify", str(PAPER)]) == 0
     fresh_doc, committed_doc = (tomllib.loads(f.read_text()) for f in (regenerated, PAPER))
     assert {k: v for k, v in fresh_doc.items() if k != "vehicles"} == {
         k: v for k, v in committed_doc.items() if k != "vehicles"
