@@ -71,13 +71,10 @@ from etc_agent.agent.peer_link import PeerLink
 from etc_agent.agent.preflight import dry_run_plan, preflight_report
 from etc_agent.agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from etc_agent.coordination.agent_core import AGENT_RATE_HZ, AgentCore, loop_period_s
-from etc_agent.coordination.lead import lead_config_for
 from etc_agent.coordination.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.coordination.setpoint_limits import (
     FEEDFORWARD_MODES,
-    drag_from_params,
     drag_param_names,
-    limits_from_params,
     param_names,
 )
 from etc_agent.records.agent_log import AgentLog, EndRecord, InfoRecord, PreRecord, RxRecord
@@ -215,7 +212,7 @@ class Agent:
 
     # -- 1-2: preflight -----------------------------------------------------------------------------
     def connect(self, veh: VehicleLink, rejoin: bool = False) -> None:
-        """Step 1: the autopilot, its telemetry, the local frame, its limits and its lead.  Rejoining
+        """Step 1: the autopilot, its telemetry, the local frame, its limits, drag and lead.  Rejoining
         (``--rejoin``) the vehicle flies on its last setpoint meanwhile, so its limits get 1 mission s
         instead of 5, and it must already be armed and in GUIDED / OFFBOARD."""
         kind = veh.connect(self.wall(60.0))
@@ -227,7 +224,6 @@ class Agent:
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
         self.read_limits(veh, timeout_mission=1.0 if rejoin else 5.0)
-        self.fit_lead(veh)
         if rejoin and not (veh.tm.armed and veh.in_guided()):
             raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
 
@@ -248,23 +244,17 @@ class Agent:
             every=ask_again,
         )
 
-    def fit_lead(self, veh: VehicleLink) -> None:
-        """The setpoint lead measured for this kind of autopilot
-        (:func:`etc_agent.coordination.lead.lead_config_for`)."""
-        if self.core.lead is not None:
-            self.core.lead.configure(lead_config_for(veh.kind.name, self.core.drag.per_mass > 0.0))
-
     def read_limits(self, veh: VehicleLink, timeout_mission: float = 5.0) -> None:
-        """Bound the setpoints by the autopilot's own limits too
-        (:mod:`etc_agent.coordination.setpoint_limits`), and compensate the drag of the airframe it
-        simulates, if it names one; a parameter the autopilot does not have costs the whole timeout
-        (nothing answers it: 1 mission s for the drag's, which only a simulator has)."""
+        """Fit the setpoints to the autopilot from its parameters
+        (:meth:`etc_agent.coordination.agent_core.AgentCore.fit_autopilot`: its own limits, the drag of
+        the airframe it simulates, if it names one, and the lead measured for its kind); a parameter the
+        autopilot does not have costs the whole timeout (nothing answers it: 1 mission s for the
+        drag's, which only a simulator has)."""
         got = veh.read_params(param_names(veh.kind.name), self.wall(timeout_mission))
-        self.core.tighten_limits(limits_from_params(veh.kind.name, got))
         names = drag_param_names(veh.kind.name)
         if names:
             got.update(veh.read_params(names, self.wall(1.0)))
-        self.core.compensate_drag(drag_from_params(veh.kind.name, got))
+        self.core.fit_autopilot(veh.kind.name, got)
         self.info(
             "setpoint limits",
             autopilot_params=got,

@@ -26,6 +26,7 @@ velocity.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -33,9 +34,16 @@ import numpy as np
 from etc_agent.coordination.coordinator import Coordinator, CoordinatorConfig, Measurement
 from etc_agent.coordination.estimator import EstimatorModel, Pace
 from etc_agent.coordination.law import Gains
-from etc_agent.coordination.lead import SetpointLead
+from etc_agent.coordination.lead import SetpointLead, lead_config_for
 from etc_agent.coordination.runup import RunUp
-from etc_agent.coordination.setpoint_limits import Drag, Limits, bound, feedforward_gdd
+from etc_agent.coordination.setpoint_limits import (
+    Drag,
+    Limits,
+    bound,
+    drag_from_params,
+    feedforward_gdd,
+    limits_from_params,
+)
 from etc_agent.coordination.trigger import Trigger, parse_comm
 from etc_agent.planning.bezier import Bezier, stacked_derivatives
 from network.packet import Packet, Sample, SampleFilter, encode
@@ -223,6 +231,16 @@ class AgentCore:
     def compensate_drag(self, drag: Drag) -> None:
         """Add ``drag`` (the connected autopilot's simulated airframe's) to the acceleration setpoints."""
         self.drag = drag
+
+    def fit_autopilot(self, kind: str, params: Mapping[str, float]) -> None:
+        """Fit the setpoints to a connected autopilot of ``kind`` ("ardupilot" | "px4") from the
+        parameters it answered: its own limits bound them too (``limits_from_params``), the drag of the
+        airframe it simulates, if it names one, is fed forward (``drag_from_params``), and the lead
+        starts and learns as measured for that kind (``lead_config_for``)."""
+        self.tighten_limits(limits_from_params(kind, params))
+        self.compensate_drag(drag_from_params(kind, params))
+        if self.lead is not None:
+            self.lead.configure(lead_config_for(kind, self.drag.per_mass > 0.0))
 
     @property
     def rejected(self) -> int:

@@ -37,6 +37,7 @@ from network import diagnostics
 from network.auth import FleetSecret
 from network.cli_args import CliParser, Triple, nonneg, positive
 from network.scenario import ScenarioError, load_scenario
+from sitl_vehicle.autopilot.flight_models import MODELS, flight_model
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -86,9 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot", help="bundled SITL")
     r.add_argument(
         "--position-control",
-        choices=("cascade", "arducopter"),
+        choices=tuple(MODELS),
         default="cascade",
-        help="the bundled vehicles' position control: cascade, or ArduCopter's GUIDED control (ardupilot)",
+        help="the bundled vehicles' position control: cascade; arducopter: ArduCopter's GUIDED control"
+        " (ardupilot); px4: PX4's gains on PX4 SIH's airframe (px4)",
     )
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
     r.add_argument("--threshold", type=positive, default=None, metavar="C1", help="override threshold c1")
@@ -153,8 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, ValueError) as exc:
         print(f"etc-fleet: {exc}", file=sys.stderr)
         return 2
-    if args.position_control == "arducopter" and args.personality != "ardupilot":
-        ap.error("--position-control arducopter needs --personality ardupilot")
+    try:
+        flight_model(args.position_control, args.personality)
+    except ValueError as exc:
+        ap.error(f"--position-control: {exc}")
     if args.regulation is not None and not args.regulation >= 0:
         ap.error(f"--regulation {args.regulation}: must be >= 0")
     if not args.margin >= 0:

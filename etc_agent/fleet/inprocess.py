@@ -22,14 +22,14 @@ from typing import Protocol
 import numpy as np
 
 from etc_agent.coordination.agent_core import AgentCore, SetpointENU, loop_period_s
-from etc_agent.records.agent_log import AgentLog
+from etc_agent.coordination.setpoint_limits import drag_param_names, param_names
+from etc_agent.records.agent_log import AgentLog, EndRecord
 from etc_agent.records.summary import Trace, summarize
 from network.gate.rules import GateCore
 from network.geo import LocalFrame
 from network.packet import Sample
 from network.scenario import Scenario
-from sitl_vehicle.dynamics.airframe import Airframe, airframe_for
-from sitl_vehicle.dynamics.guided_psc import PscParams
+from sitl_vehicle.autopilot.flight_models import build_vehicle, flight_model, param_table
 from sitl_vehicle.dynamics.vehicle import Setpoint as VSetpoint
 from sitl_vehicle.dynamics.vehicle import Vehicle
 from sitl_vehicle.dynamics.wind import WindModel
@@ -151,6 +151,17 @@ def run_inprocess(
         traces[vid].transmissions = a.counters["transmissions"]
         traces[vid].rejected = a.rejected
         traces[vid].clipped_setpoints = a.counters["clipped_setpoints"]
+        if logs is not None:
+            logs[vid].record(
+                EndRecord(
+                    t=steps * dt,
+                    state="arrived" if a.coord.arrived else "stopped",
+                    samples=a.counters["samples"],
+                    transmissions=a.counters["transmissions"],
+                    clipped_setpoints=a.counters["clipped_setpoints"],
+                    rejected=a.rejected,
+                )
+            )
     summary = summarize(
         list(traces.values()),
         scenario.t_f,
@@ -171,21 +182,15 @@ def prescribed_vehicles(scenario: Scenario, tau: float = 2.0) -> dict[int, Vehic
 
 
 class SitlVehicleModel:
-    """The bundled SITL's vehicle core (6-DOF physics + its position control, ``sitl_vehicle.Vehicle``:
-    the cascade, or with ``psc`` ArduCopter's GUIDED position control) flying in guided mode from a
-    hover at ``start_enu``; its local NED origin is ``home_enu``."""
+    """A bundled SITL vehicle core (6-DOF physics + its position control, ``sitl_vehicle.Vehicle``, as
+    ``sitl_vehicle.autopilot.flight_models.build_vehicle`` makes it) flying in guided mode from a hover at
+    ``start_enu``; its local NED origin is ``home_enu``."""
 
     def __init__(
-        self,
-        home_enu: np.ndarray,
-        start_enu: np.ndarray,
-        wind=None,
-        t0: float = 0.0,
-        psc: PscParams | None = None,
-        airframe: Airframe | None = None,
+        self, vehicle: Vehicle, home_enu: np.ndarray, start_enu: np.ndarray, t0: float = 0.0
     ) -> None:
         self.frame = LocalFrame(np.asarray(home_enu, dtype=float))
-        self.v = Vehicle(airframe, wind=wind, psc=psc)
+        self.v = vehicle
         self.v.wind_time_offset = t0
         a = self.v.airframe
         self.v.physics.set_state(
@@ -211,24 +216,24 @@ class SitlVehicleModel:
 
 
 def sitl_vehicles(
-    scenario: Scenario, agents: dict[int, AgentCore], t0: float, position_control: str = "cascade"
+    scenario: Scenario,
+    agents: dict[int, AgentCore],
+    t0: float,
+    position_control: str = "cascade",
+    personality: str = "ardupilot",
 ) -> dict[int, VehicleModel]:
     """SITL vehicle cores hovering at each agent's ready point at mission time ``t0``, with the
-    scenario's wind; home (local origin) on the ground below the vehicle's initial position.
-    ``position_control``: ``cascade`` or ``arducopter`` (its GUIDED control with ArduCopter's defaults),
-    as ``sitl-vehicle --position-control``."""
-    psc = PscParams() if position_control == "arducopter" else None
-    airframe = airframe_for(position_control)
-
+    scenario's wind; home (local origin) on the ground below the vehicle's initial position.  The
+    vehicles are ``sitl-vehicle --personality P --position-control M``'s (``flight_models``), and each
+    agent is fitted to its vehicle's parameters as an ``etc-agent`` is at connect
+    (``AgentCore.fit_autopilot``: limits, simulated drag, lead)."""
+    model = flight_model(position_control, personality)
+    names = param_names(personality) + drag_param_names(personality)
     out: dict[int, VehicleModel] = {}
     for vid, a in agents.items():
+        params = param_table(model, personality, vid)
+        a.fit_autopilot(personality, {n: params.get(n) for n in names if params.has(n)})
         p0 = a.runup.p0
-        out[vid] = SitlVehicleModel(
-            np.array([p0[0], p0[1], 0.0]),
-            a.runup.ready_point,
-            WindModel.from_spec(scenario.wind_for(vid)),
-            t0,
-            psc,
-            airframe,
-        )
+        vehicle = build_vehicle(model, params, WindModel.from_spec(scenario.wind_for(vid)))
+        out[vid] = SitlVehicleModel(vehicle, np.array([p0[0], p0[1], 0.0]), a.runup.ready_point, t0)
     return out

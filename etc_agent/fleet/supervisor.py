@@ -67,6 +67,7 @@ from network.fleet_monitor import FleetMonitor
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, parse_scenario
 from network.zenoh_config import ZenohSettings, free_tcp_port
+from sitl_vehicle.autopilot.flight_models import flight_model
 
 VEHICLES = ("bundled", "external", *autopilot_sitl.KINDS)
 EPOCH_FILE = "epoch"  # the announced epoch, for the bundled SITL vehicles (sitl-vehicle --epoch-file)
@@ -93,7 +94,7 @@ class FleetOptions:
     vehicle_urls: list[str] | None = None  # external vehicles (None: start the bundled SITL)
     origin: tuple[float, float, float] | None = None
     personality: str = "ardupilot"
-    position_control: str = "cascade"  # the bundled vehicles': cascade or arducopter (sitl-vehicle)
+    position_control: str = "cascade"  # the bundled vehicles': cascade | arducopter | px4 (sitl-vehicle)
     margin: float = 2.0
     ekf_delay: float = 2.0
     ready_timeout: float = 600.0  # mission s for every agent to be ready (shared homes take off in turn)
@@ -120,10 +121,7 @@ class FleetOptions:
             raise ValueError(
                 f"vehicles {self.vehicles} starts its own autopilots: no vehicle_urls, no inprocess"
             )
-        if self.position_control not in ("cascade", "arducopter"):
-            raise ValueError(f"position_control {self.position_control!r}: expected cascade or arducopter")
-        if self.position_control == "arducopter" and self.personality != "ardupilot":
-            raise ValueError("position_control arducopter needs the ardupilot personality")
+        flight_model(self.position_control, self.personality)  # a ValueError naming the mismatch
 
 
 def scenario_with_overrides(path: Path, opts: FleetOptions) -> tuple[dict, Scenario]:
@@ -578,7 +576,7 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
     try:
         run = run_inprocess(
             sc,
-            sitl_vehicles(sc, agents, t0, opts.position_control),
+            sitl_vehicles(sc, agents, t0, opts.position_control, opts.personality),
             opts.comm,
             t_start=t0,
             agents=agents,

@@ -210,11 +210,11 @@ class InfoRecord:
 @with_field_docs
 @dataclass(frozen=True, kw_only=True)
 class EndRecord:
-    """The last record of an agent's life, with its counters (process mode only).  Counters a log does not
-    have (older runs) read as 0."""
+    """The last record of an agent's life, with its counters (in process: one at the end of the run, with
+    no clock or peer figures).  Counters a log does not have (older runs) read as 0."""
 
     KIND: ClassVar[str] = "end"
-    WRITTEN: ClassVar[str] = "at the end of each life (process mode)"
+    WRITTEN: ClassVar[str] = "at the end of each life (in process: at the end of the run)"
     t: float | None = rec_field(
         "t",
         "mission time at the end (null if the mission clock was never known)",

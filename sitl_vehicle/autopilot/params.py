@@ -5,7 +5,9 @@ Values are stored in the real autopilot's units (ArduCopter: cm, cm/s, centidegr
 ``Limits`` turns them into the SI figures the autopilot uses; ``psc_params`` gives the ArduCopter
 position controller's (``sitl_vehicle.dynamics.guided_psc``): PSC_POSXY_P, PSC_VELXY_P/I/D/IMAX/FLTE/FLTD,
 PSC_POSZ_P, PSC_VELZ_P/I/IMAX, PSC_ACCZ_P/I/IMAX/FLTE, PSC_JERK_XY/Z, WPNAV_SPEED(_UP/_DN),
-WPNAV_ACCEL(_Z), ANGLE_MAX and ATC_INPUT_TC, with ArduCopter 4.7's defaults (as its SITL reports them).
+WPNAV_ACCEL(_Z), ANGLE_MAX and ATC_INPUT_TC, with ArduCopter 4.7's defaults (as its SITL reports them);
+``px4_gains`` the cascade's under PX4's names (MPC_XY_P, MPC_XY_VEL_*_ACC, MPC_Z_P, MPC_Z_VEL_*_ACC), with
+PX4 v1.15's defaults; ``sih_params`` the read-only SIH_* airframe figures a PX4 SIH vehicle reports.
 
 Wire encoding of PARAM_VALUE.param_value (a float32 field):
 * ArduPilot casts every value to float ("C cast"), whatever its declared type;
@@ -15,10 +17,13 @@ Wire encoding of PARAM_VALUE.param_value (a float32 field):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 from dataclasses import dataclass
 
+from sitl_vehicle.dynamics.airframe import STANDARD_GRAVITY, Airframe
+from sitl_vehicle.dynamics.controller import ControllerGains
 from sitl_vehicle.dynamics.guided_psc import PscParams
 
 MAV_PARAM_TYPE_INT8 = 2
@@ -93,7 +98,21 @@ def _px4(sysid: int) -> dict[str, Param]:
         "MPC_ACC_HOR": Param(3.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
         "MPC_ACC_UP_MAX": Param(4.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
         "MPC_ACC_DOWN_MAX": Param(3.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
+        "MPC_XY_P": Param(0.95, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
+        "MPC_XY_VEL_P_ACC": Param(1.8, MAV_PARAM_TYPE_REAL32, 1.2, 5.0),
+        "MPC_XY_VEL_I_ACC": Param(0.4, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "MPC_Z_P": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.1, 1.5),
+        "MPC_Z_VEL_P_ACC": Param(4.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
+        "MPC_Z_VEL_I_ACC": Param(2.0, MAV_PARAM_TYPE_REAL32, 0.2, 3.0),
     }
+
+
+def sih_params(airframe: Airframe) -> dict[str, Param]:
+    """PX4 SIH's airframe parameters describing ``airframe`` (SIH_MASS; SIH_KDV, its linear drag on the
+    body's x axis), answered by a PX4 that flies it.  Read-only (each range is its value): the airframe is
+    the simulation's, and a PARAM_SET that cannot change it is refused rather than taken silently."""
+    values = {"SIH_MASS": airframe.mass, "SIH_KDV": airframe.drag_linear[0]}
+    return {n: Param(v, MAV_PARAM_TYPE_REAL32, v, v) for n, v in values.items()}
 
 
 @dataclass(frozen=True)
@@ -110,6 +129,25 @@ class Limits:
     default_takeoff_alt: float  # takeoff altitude when the command leaves it out (PX4 MIS_TAKEOFF_ALT)
     rtl_alt: float  # minimum return altitude, m
     offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
+
+
+def px4_gains(table: ParamTable, base: ControllerGains | None = None) -> ControllerGains:
+    """The cascade's gains from PX4's multicopter position-control parameters (MPC_XY_P, MPC_XY_VEL_P_ACC,
+    MPC_XY_VEL_I_ACC, MPC_Z_P, MPC_Z_VEL_P_ACC, MPC_Z_VEL_I_ACC; PX4's velocity D terms are not
+    modelled), with no drag model (PX4 has none: its velocity integrator holds the speed against drag,
+    so its bound is the tilt limit's acceleration, MPC_TILTMAX_AIR)."""
+    g = table.get
+    return dataclasses.replace(
+        base or ControllerGains(),
+        pos_p_xy=g("MPC_XY_P"),
+        vel_p_xy=g("MPC_XY_VEL_P_ACC"),
+        vel_i_xy=g("MPC_XY_VEL_I_ACC"),
+        pos_p_z=g("MPC_Z_P"),
+        vel_p_z=g("MPC_Z_VEL_P_ACC"),
+        vel_i_z=g("MPC_Z_VEL_I_ACC"),
+        vel_i_limit=STANDARD_GRAVITY * math.tan(math.radians(g("MPC_TILTMAX_AIR"))),
+        drag_ff=0.0,
+    )
 
 
 def psc_params(table: ParamTable) -> PscParams:
@@ -147,9 +185,10 @@ def psc_params(table: ParamTable) -> PscParams:
 class ParamTable:
     """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them."""
 
-    def __init__(self, personality: str, sysid: int) -> None:
+    def __init__(self, personality: str, sysid: int, extra: dict[str, Param] | None = None) -> None:
         self.px4 = personality == "px4"
         self._params = _px4(sysid) if self.px4 else _ardupilot(sysid)
+        self._params.update(extra or {})
         self._names = list(self._params)
         self._limits: Limits | None = None
 

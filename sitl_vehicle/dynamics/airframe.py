@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
+STANDARD_GRAVITY = 9.80665  # m/s^2
+
 
 @dataclass(frozen=True)
 class Airframe:
@@ -36,7 +38,7 @@ class Airframe:
     spin_armed: float = 0.1  # 1, command when armed at idle (MOT_SPIN_ARM)
     drag_linear: tuple[float, float, float] = (0.25, 0.25, 0.35)  # N/(m/s), body FRD axes, air-relative
     drag_quadratic: tuple[float, float, float] = (0.03, 0.03, 0.05)  # N/(m/s)^2, body FRD axes
-    gravity: float = 9.80665  # m/s^2
+    gravity: float = STANDARD_GRAVITY  # m/s^2
 
     def __post_init__(self) -> None:
         positive = {
@@ -100,12 +102,20 @@ IRIS = Airframe()
 ARDUCOPTER_SITL_QUAD = replace(IRIS, drag_linear=(0.383, 0.383, 0.35), drag_quadratic=(0.046, 0.046, 0.05))
 
 
-def airframe_for(position_control: str) -> Airframe:
-    """The airframe flown under a position control (``sitl-vehicle --position-control``): the Iris under
-    the cascade, ArduPilot's SITL quadrotor's drag under ArduCopter's GUIDED control, whose closed loop,
-    drag included, stands for ArduCopter SITL's."""
-    if position_control == "cascade":
-        return IRIS
-    if position_control == "arducopter":
-        return ARDUCOPTER_SITL_QUAD
-    raise ValueError(f"position control {position_control!r}: expected cascade or arducopter")
+#: PX4 SIH's quadrotor (PX4 v1.15 defaults, read from its ULog's parameters): SIH_MASS 1 kg, SIH_KDV
+#: 1 N/(m/s) of linear drag on every axis and no quadratic drag, SIH_T_MAX 5 N per rotor, SIH_L_ROLL =
+#: SIH_L_PITCH 0.2 m (the rotors' x and y offsets, an arm of 0.2 sqrt 2), SIH_IXX = SIH_IYY 0.025 and
+#: SIH_IZZ 0.030 kg m^2, SIH_T_TAU 0.05 s, thrust linear in the command, SIH_Q_MAX 0.1 N m of rotor
+#: torque at full thrust.  At 7 m/s its drag is 7 m/s^2: the vehicle leans 35 deg to
+#: cruise, and PX4, which has no drag model, must hold all of it with its velocity integrator.
+PX4_SIH_QUAD = Airframe(
+    mass=1.0,
+    arm_length=0.2 * math.sqrt(2.0),
+    inertia=(0.025, 0.025, 0.030),
+    max_thrust_per_motor=5.0,
+    thrust_expo=0.0,
+    yaw_torque_coeff=0.02,
+    motor_time_constant=0.05,
+    drag_linear=(1.0, 1.0, 1.0),
+    drag_quadratic=(0.0, 0.0, 0.0),
+)

@@ -19,7 +19,6 @@ signed commands are ignored and counted (``rejected_commands``, ``signature_reje
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import signal
@@ -32,14 +31,17 @@ from network import diagnostics
 from network.auth import read_key_file
 from network.cli_args import CliParser, Triple
 from network.geo import enu_to_geodetic
+from sitl_vehicle.autopilot.flight_models import (
+    MODELS,
+    apply_params,
+    build_vehicle,
+    flight_model,
+    param_table,
+)
 from sitl_vehicle.autopilot.mavlink_node import MavlinkNode
-from sitl_vehicle.autopilot.params import ParamTable, psc_params
 from sitl_vehicle.autopilot.personality import Personality
 from sitl_vehicle.autopilot.state_machine import Autopilot, AutopilotConfig, FlightStack
 from sitl_vehicle.autopilot.telemetry import Home
-from sitl_vehicle.dynamics.airframe import airframe_for
-from sitl_vehicle.dynamics.controller import ControllerLimits
-from sitl_vehicle.dynamics.vehicle import Vehicle
 from sitl_vehicle.dynamics.wind import WindModel
 from sitl_vehicle.process.endpoint import Endpoint, EndpointConfig
 
@@ -52,9 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument(
         "--position-control",
-        choices=("cascade", "arducopter"),
+        choices=tuple(MODELS),
         default="cascade",
-        help="cascade (default) or ArduCopter's GUIDED position control (PSC_*, WPNAV_*; ardupilot only)",
+        help="cascade (default); arducopter: ArduCopter's GUIDED control (PSC_*, WPNAV_*; ardupilot); px4:"
+        " PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*; px4)",
     )
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
     p.add_argument("--udp", type=int, default=None, metavar="PORT", help="also send to udp 127.0.0.1:PORT")
@@ -93,33 +96,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def controller_limits(params: ParamTable, base: ControllerLimits | None = None) -> ControllerLimits:
-    """The controller's tilt and speed limits from the parameters that set them on the real autopilot."""
-    base = base or ControllerLimits()
-    if params.px4:
-        return dataclasses.replace(
-            base,
-            max_tilt=math.radians(params.get("MPC_TILTMAX_AIR")),
-            max_speed_xy=params.get("MPC_XY_VEL_MAX"),
-            max_speed_up=params.get("MPC_Z_VEL_MAX_UP"),
-            max_speed_down=params.get("MPC_Z_VEL_MAX_DN"),
-        )
-    return dataclasses.replace(base, max_tilt=math.radians(params.get("ANGLE_MAX") / 100.0))
-
-
-def apply_params(vehicle: Vehicle, params: ParamTable) -> None:
-    """After a PARAM_SET: the controller's limits, and ArduCopter's position-control parameters."""
-    ctrl = vehicle.controller
-    ctrl.limits = controller_limits(params, ctrl.limits)
-    if ctrl.psc is not None and not params.px4:
-        ctrl.psc.params = psc_params(params)
-
-
 def _resolve(args: argparse.Namespace) -> tuple[Home, int, WindModel | None]:
     """Home, system id and wind from the arguments (a ValueError on inconsistent ones)."""
     wind = None
-    if args.position_control == "arducopter" and args.personality != "ardupilot":
-        raise ValueError("--position-control arducopter needs --personality ardupilot")
     sysid = args.sysid if args.sysid is not None else args.instance + 1
     if args.scenario is not None:
         from network.scenario import load_scenario
@@ -157,15 +136,14 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--ekf-delay must be >= 0, got {args.ekf_delay}")
         port = args.port if args.port is not None else 5760 + 10 * args.instance
         personality = Personality(args.personality)
-        params = ParamTable(personality.name, sysid)
-        psc = psc_params(params) if args.position_control == "arducopter" else None
-        airframe = airframe_for(args.position_control)
-        vehicle = Vehicle(airframe, wind=wind, limits=controller_limits(params), psc=psc)
+        model = flight_model(args.position_control, personality.name)
+        params = param_table(model, personality.name, sysid)
+        vehicle = build_vehicle(model, params, wind)
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))
         stack = FlightStack(vehicle, autopilot)
         key = read_key_file(args.signing_key_file) if args.signing_key_file else None
         node = MavlinkNode(stack, params, home, sysid, signing_key=key)
-        node.on_param_set = lambda _name: apply_params(vehicle, params)
+        node.on_param_set = lambda _name: apply_params(vehicle, model, params)
         cfg = EndpointConfig(
             port=port,
             udp_port=args.udp,

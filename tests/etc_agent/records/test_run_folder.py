@@ -19,6 +19,9 @@ def test_summarize_run_matches_the_in_process_summary(flown: tuple[Path, FleetRu
     assert summary["events"] == run.summary["events"]
     assert summary["deliveries"] == run.summary["deliveries"]
     assert summary["arrival_spread_s"] == run.summary["arrival_spread_s"]
+    # the counters only the agents' end records carry (an in-process folder once read them as 0)
+    assert summary["clipped_setpoints"] == run.summary["clipped_setpoints"]
+    assert summary["transmissions"] == run.summary["transmissions"]
     assert json.loads((d / "summary.json").read_text())["mode"] == "inprocess"
 
 

@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from sitl_vehicle.autopilot.params import ParamTable, psc_params
-from sitl_vehicle.dynamics.airframe import airframe_for
+from sitl_vehicle.dynamics.airframe import ARDUCOPTER_SITL_QUAD
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl, PscParams, sqrt_ctrl
 from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle
 
@@ -70,7 +70,7 @@ def _line(v: Vehicle, accel: float) -> float:
 
 
 def _arducopter() -> Vehicle:
-    return Vehicle(airframe_for("arducopter"), psc=PscParams())
+    return Vehicle(ARDUCOPTER_SITL_QUAD, psc=PscParams())
 
 
 def test_arducopter_model_lags_a_ramp_as_arducopter_does_and_the_cascade_does_not():

@@ -1,0 +1,117 @@
+"""The vehicles the bundled SITL can fly (``sitl-vehicle --position-control``): an airframe, the position
+control that flies it, and what of both the autopilot's parameters set.
+
+* ``cascade`` (the default): the Iris (``airframe.IRIS``) under the cascade of ``controller.py`` with its
+  own gains and the airframe's drag model fed forward: it tracks a setpoint within centimetres.  Either
+  personality.
+* ``arducopter``: ArduCopter's GUIDED position control (``guided_psc.py``, PSC_* / WPNAV_* / ANGLE_MAX)
+  on the drag of ArduPilot's own SITL quadrotor (``airframe.ARDUCOPTER_SITL_QUAD``); the ArduCopter
+  personality.  Fitted against ArduCopter SITL (``bench/guided_response.py``).
+* ``px4``: PX4's multicopter position control as the cascade under PX4's gains and without a drag model
+  (``params.px4_gains``: MPC_XY_P, MPC_XY_VEL_P_ACC / I_ACC, MPC_Z_*), on PX4 SIH's quadrotor
+  (``airframe.PX4_SIH_QUAD``: 1 kg, 1 N/(m/s) of linear drag), whose SIH_MASS and SIH_KDV the vehicle
+  then reports as PX4 SIH does (so an agent feeds that drag forward as it does on PX4 SIH); the PX4
+  personality.
+
+:func:`build_vehicle` makes the vehicle core from a model and a parameter table, :func:`apply_params`
+applies a PARAM_SET to a running one; the process (``sitl_vehicle.process.cli``) and the in-process fleet
+both build their vehicles here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from sitl_vehicle.autopilot.params import Param, ParamTable, psc_params, px4_gains, sih_params
+from sitl_vehicle.dynamics.airframe import (
+    ARDUCOPTER_SITL_QUAD,
+    IRIS,
+    PX4_SIH_QUAD,
+    STANDARD_GRAVITY,
+    Airframe,
+)
+from sitl_vehicle.dynamics.controller import ControllerLimits
+from sitl_vehicle.dynamics.vehicle import Vehicle
+from sitl_vehicle.dynamics.wind import WindModel
+
+
+@dataclass(frozen=True)
+class FlightModel:
+    """One entry of the module docstring: its name, airframe, the personality it needs (None: either),
+    and whether it flies ArduCopter's GUIDED control (``psc``) or the cascade under PX4's gains."""
+
+    name: str
+    airframe: Airframe
+    personality: str | None = None
+    psc: bool = False
+    px4_gains: bool = False
+
+    def extra_params(self) -> dict[str, Param]:
+        """The parameters the vehicle answers besides its personality's (PX4 SIH's airframe figures)."""
+        return sih_params(self.airframe) if self.px4_gains else {}
+
+
+MODELS: dict[str, FlightModel] = {
+    "cascade": FlightModel("cascade", IRIS),
+    "arducopter": FlightModel("arducopter", ARDUCOPTER_SITL_QUAD, "ardupilot", psc=True),
+    "px4": FlightModel("px4", PX4_SIH_QUAD, "px4", px4_gains=True),
+}
+
+
+def flight_model(name: str, personality: str) -> FlightModel:
+    """The model ``name`` for a vehicle of ``personality``; a ValueError naming the mismatch otherwise."""
+    model = MODELS.get(name)
+    if model is None:
+        raise ValueError(f"position control {name!r}: expected one of {', '.join(MODELS)}")
+    if model.personality is not None and model.personality != personality:
+        raise ValueError(
+            f"position control {name} needs the {model.personality} personality, not {personality}"
+        )
+    return model
+
+
+def param_table(model: FlightModel, personality: str, sysid: int) -> ParamTable:
+    """The vehicle's parameter table: its personality's, plus what the model adds."""
+    return ParamTable(personality, sysid, model.extra_params())
+
+
+def controller_limits(params: ParamTable, base: ControllerLimits | None = None) -> ControllerLimits:
+    """The controller's tilt and speed limits from the parameters that set them on the real autopilot
+    (PX4 bounds its velocity controller's horizontal output by the tilt limit alone, g tan
+    MPC_TILTMAX_AIR: MPC_ACC_HOR shapes its own trajectories, not an offboard setpoint's)."""
+    base = base or ControllerLimits()
+    if params.px4:
+        tilt = math.radians(params.get("MPC_TILTMAX_AIR"))
+        return dataclasses.replace(
+            base,
+            max_tilt=tilt,
+            max_accel_xy=STANDARD_GRAVITY * math.tan(tilt),
+            max_speed_xy=params.get("MPC_XY_VEL_MAX"),
+            max_speed_up=params.get("MPC_Z_VEL_MAX_UP"),
+            max_speed_down=params.get("MPC_Z_VEL_MAX_DN"),
+        )
+    return dataclasses.replace(base, max_tilt=math.radians(params.get("ANGLE_MAX") / 100.0))
+
+
+def build_vehicle(model: FlightModel, params: ParamTable, wind: WindModel | None = None) -> Vehicle:
+    """The vehicle core of ``model`` with the parameters' limits and gains."""
+    return Vehicle(
+        model.airframe,
+        wind=wind,
+        gains=px4_gains(params) if model.px4_gains else None,
+        limits=controller_limits(params),
+        psc=psc_params(params) if model.psc else None,
+    )
+
+
+def apply_params(vehicle: Vehicle, model: FlightModel, params: ParamTable) -> None:
+    """After a PARAM_SET: the controller's limits, and the model's gains or ArduCopter's position-control
+    parameters."""
+    ctrl = vehicle.controller
+    ctrl.limits = controller_limits(params, ctrl.limits)
+    if model.psc and ctrl.psc is not None:
+        ctrl.psc.params = psc_params(params)
+    if model.px4_gains:
+        ctrl.gains = px4_gains(params, ctrl.gains)

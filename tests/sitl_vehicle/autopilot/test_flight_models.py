@@ -1,0 +1,71 @@
+"""The bundled vehicle's flight models: which personality each needs, the parameters each answers and
+obeys, and the PX4 model's airframe flying as PX4 SIH's does."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sitl_vehicle.autopilot.flight_models import (
+    MODELS,
+    apply_params,
+    build_vehicle,
+    controller_limits,
+    flight_model,
+    param_table,
+)
+from sitl_vehicle.dynamics.vehicle import Setpoint
+
+
+def test_each_model_names_the_personality_it_needs():
+    assert flight_model("cascade", "px4").name == "cascade" and flight_model("cascade", "ardupilot")
+    with pytest.raises(ValueError, match="needs the ardupilot personality"):
+        flight_model("arducopter", "px4")
+    with pytest.raises(ValueError, match="needs the px4 personality"):
+        flight_model("px4", "ardupilot")
+    with pytest.raises(ValueError, match="expected one of cascade, arducopter, px4"):
+        flight_model("betaflight", "px4")
+    assert set(MODELS) == {"cascade", "arducopter", "px4"}
+
+
+def test_the_px4_model_reports_its_airframe_read_only_and_flies_pxs_gains():
+    model = flight_model("px4", "px4")
+    params = param_table(model, "px4", 3)
+    assert params.get("SIH_MASS") == 1.0 and params.get("SIH_KDV") == 1.0
+    assert not params.set("SIH_KDV", 2.0) and params.get("SIH_KDV") == 1.0  # refused, not taken silently
+    assert not param_table(flight_model("cascade", "px4"), "px4", 3).has("SIH_KDV")
+    vehicle = build_vehicle(model, params)
+    g = vehicle.controller.gains
+    assert (g.pos_p_xy, g.vel_p_xy, g.vel_i_xy, g.drag_ff) == (0.95, 1.8, 0.4, 0.0)
+    assert params.set("MPC_XY_VEL_P_ACC", 2.5)
+    apply_params(vehicle, model, params)
+    assert vehicle.controller.gains.vel_p_xy == 2.5
+    lim = controller_limits(params)
+    assert lim.max_tilt == pytest.approx(math.radians(45.0))
+    assert lim.max_accel_xy == pytest.approx(9.80665)  # g tan 45 deg: PX4 bounds by the tilt alone
+
+
+def _cruise_pitch_deg(model_name: str, personality: str, acc_ff: float) -> float:
+    """Pitch (deg, nose down positive) after 20 s of a 7 m/s cruise north at 10 m, with ``acc_ff`` m/s^2
+    fed forward north."""
+    model = flight_model(model_name, personality)
+    v = build_vehicle(model, param_table(model, personality, 1))
+    p0 = np.array([0.0, 0.0, -10.0])
+    v.physics.set_state(position=p0, velocity=np.array([7.0, 0, 0]), motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    for k in range(1000):
+        t = k * 0.02
+        v.set_setpoint(
+            Setpoint(pos=p0 + [7.0 * t, 0, 0], vel=np.array([7.0, 0, 0]), acc=np.array([acc_ff, 0, 0]))
+        )
+        v.step(0.02)
+    _, pitch, _ = v.euler
+    return -math.degrees(pitch)
+
+
+def test_the_px4_model_leans_into_pxsih_drag_and_the_cascade_does_not():
+    # 1 N/(m/s) on 1 kg: 7 m/s^2 at 7 m/s, atan(7 / g) = 35.5 deg; the Iris needs 2.15 m/s^2, about 12 deg
+    assert _cruise_pitch_deg("px4", "px4", 7.0) == pytest.approx(35.5, abs=1.5)
+    assert _cruise_pitch_deg("cascade", "px4", 0.0) < 16.0
