@@ -16,6 +16,16 @@ A router given a ``dictionary_file`` (lines ``user:password``) accepts only sess
 entries (a challenge-response at link establishment); a client with a wrong or no password cannot open
 its session (``zenoh.open`` raises "Unable to connect").  :func:`network.auth.FleetSecret` derives the
 fleet's user and password from its key file.
+
+TLS (optional, :class:`ZenohTls`): zenoh's own TLS transport (``transport/link/tls``) with mutual
+authentication.  Every endpoint must then be ``tls/`` (a plain ``tcp/`` one is refused: the router
+listens on TLS only, and ``transport/link/protocols`` allows TLS alone); each side trusts only
+``root_ca`` and presents its ``certificate`` and ``private_key`` (a router as its listen certificate,
+a client as its connect certificate).  A session without a certificate of that CA cannot open
+("Unable to connect").  :mod:`network.tls` issues the fleet's certificates.
+
+Access control (optional, routers only, with TLS): ``access_control`` is the section zenoh's router
+applies to every session by its certificate's common name (:func:`network.acl.fleet_access_control`).
 """
 
 from __future__ import annotations
@@ -99,8 +109,27 @@ class ZenohAuth:
 
 
 @dataclass(frozen=True)
+class ZenohTls:
+    """One session's TLS files: the CA it trusts, its certificate and its private key (PEM paths)."""
+
+    root_ca: str
+    certificate: str
+    private_key: str
+
+    def link(self, mode: str) -> dict:
+        """The ``transport/link/tls`` section for a session of ``mode``."""
+        side = "listen" if mode == "router" else "connect"
+        d = {"root_ca_certificate": self.root_ca, "enable_mtls": True}
+        d[f"{side}_certificate"], d[f"{side}_private_key"] = self.certificate, self.private_key
+        if mode == "router":  # a router that also joins another one connects with the same identity
+            d["connect_certificate"], d["connect_private_key"] = self.certificate, self.private_key
+        return d
+
+
+@dataclass(frozen=True)
 class ZenohSettings:
-    """What a session needs: its mode, its explicit endpoints and, optionally, credentials."""
+    """What a session needs: its mode, its explicit endpoints and, optionally, credentials, TLS and (a
+    router) access control rules."""
 
     mode: Mode = "client"
     listen: Sequence[str] = field(default_factory=tuple)
@@ -108,6 +137,8 @@ class ZenohSettings:
     allow_non_loopback: bool = False
     lease_ms: int = 3000
     auth: ZenohAuth | None = None
+    tls: ZenohTls | None = None
+    access_control: dict | None = None
 
     def validated(self) -> ZenohSettings:
         if self.mode not in ("router", "peer", "client"):
@@ -120,6 +151,15 @@ class ZenohSettings:
             raise EndpointError(f"a zenoh {self.mode} needs an explicit listen or connect endpoint")
         if self.auth is not None:
             self.auth.validated(self.mode)
+        for ep in (*self.listen, *self.connect):
+            if (self.tls is not None) != ep.startswith("tls/"):
+                raise EndpointError(
+                    f"endpoint {ep!r}: with TLS every endpoint is tls/ and without it none is"
+                    if self.tls is not None
+                    else f"endpoint {ep!r}: a tls/ endpoint needs the session's certificates (TLS files)"
+                )
+        if self.access_control is not None and (self.mode != "router" or self.tls is None):
+            raise EndpointError("access control rules belong to a router with TLS (subjects by certificate)")
         return self
 
 
@@ -139,6 +179,10 @@ def config_dict(settings: ZenohSettings) -> dict:
     }
     if s.auth is not None:
         conf["transport"]["auth"] = {"usrpwd": s.auth.usrpwd()}
+    if s.tls is not None:
+        conf["transport"]["link"].update(protocols=["tls"], tls=s.tls.link(s.mode))
+    if s.access_control is not None:
+        conf["access_control"] = s.access_control
     return conf
 
 
