@@ -17,7 +17,9 @@ position ever reaches the coordinator.
 Signing (``signing_key``, 32 bytes, :func:`network.auth.read_key_file`): every message sent is signed
 (MAVLink 2 signing) and every message received must carry a valid signature with that key and a fresh
 timestamp; the rest is counted ``bad_signature`` and dropped (a forged message does not advance the
-stream's timestamp: :func:`network.mavlink_signing.harden_mavlink_signing`).
+stream's timestamp: :func:`network.mavlink_signing.harden_mavlink_signing`).  With ``setup_signing`` the
+link starts unsigned and :meth:`VehicleLink.connect` installs the key on the autopilot first
+(:meth:`VehicleLink.install_signing_key`: SETUP_SIGNING, then signing on and a signed HEARTBEAT awaited).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 from etc_agent.agent.flight_modes import AutopilotKind, autopilot_kind  # noqa: E402
-from network.mavlink_signing import harden_mavlink_signing  # noqa: E402
+from network.mavlink_signing import harden_mavlink_signing, signing_timestamp  # noqa: E402
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: position + velocity + acceleration used, yaw and yaw rate ignored.
 TYPE_MASK_POS_VEL_ACC = (
@@ -135,11 +137,16 @@ class VehicleLink:
         source_system: int = 245,
         log_statustext: bool = True,
         signing_key: bytes | None = None,
+        setup_signing: bool = False,
     ) -> None:
         if signing_key is not None and len(signing_key) != 32:
             raise ValueError(f"MAVLink signing key: {len(signing_key)} bytes, expected 32")
+        if setup_signing and signing_key is None:
+            raise ValueError("setup_signing needs the signing key to install")
         self.url = url
         self.signing_key = signing_key
+        self.setup_signing = setup_signing
+        self.signing = False  # whether the link signs and verifies now
         self.device, self.baud = mavlink_url(url)
         self.source_system = source_system
         self.conn = None
@@ -169,10 +176,15 @@ class VehicleLink:
             self.conn = mavutil.mavlink_connection(self.device, **kwargs)
         except OSError as exc:
             raise LinkError(f"cannot open the vehicle link {self.url}: {exc}") from exc
-        if self.signing_key is not None:
-            self.conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=None)
-            self.conn.first_byte = False  # no protocol auto-switch: it would replace the signed codec
-            harden_mavlink_signing(self.conn.mav)
+        if self.signing_key is not None and not self.setup_signing:
+            self._sign()
+
+    def _sign(self) -> None:
+        """Sign everything sent from now on and take only what verifies."""
+        self.conn.setup_signing(self.signing_key, sign_outgoing=True, allow_unsigned_callback=None)
+        self.conn.first_byte = False  # no protocol auto-switch: it would replace the signed codec
+        harden_mavlink_signing(self.conn.mav)
+        self.signing = True
 
     def close(self) -> None:
         if self.conn is not None:
@@ -280,12 +292,34 @@ class VehicleLink:
             time.sleep(0.005)
 
     def connect(self, timeout_wall: float) -> AutopilotKind:
-        """Open the link and wait for an autopilot HEARTBEAT (component 1)."""
+        """Open the link and wait for an autopilot HEARTBEAT (component 1); with ``setup_signing``, then
+        install the key (:meth:`install_signing_key`)."""
         if self.conn is None:
             self.open()
         self.wait(lambda: self.kind is not None, timeout_wall, "an autopilot HEARTBEAT (component 1)")
         assert self.kind is not None
+        if self.setup_signing and not self.signing:
+            self.install_signing_key(timeout_wall)
         return self.kind
+
+    def install_signing_key(self, timeout_wall: float) -> None:
+        """Send SETUP_SIGNING (the key, and the signing timestamp of now as its initial timestamp) to the
+        autopilot over the still unsigned link, then sign the link and wait for a HEARTBEAT that verifies
+        with the key (the autopilot took it).  ArduPilot stores the key and signs from then on; it takes an
+        unsigned SETUP_SIGNING on a link it trusts (docs/runbook.md)."""
+        assert self.signing_key is not None
+        now = signing_timestamp(time.time())
+        self.conn.mav.setup_signing_send(
+            self.target_system, mavlink.MAV_COMP_ID_AUTOPILOT1, self.signing_key, now
+        )
+        self.counters["setup_signing_sent"] += 1
+        self._sign()
+        before = self.tm.heartbeat_at
+        self.wait(
+            lambda: self.tm.heartbeat_at > before,
+            timeout_wall,
+            "a signed HEARTBEAT after SETUP_SIGNING (did the autopilot take the key?)",
+        )
 
     # -- sending ------------------------------------------------------------------------------------
     def _time_boot_ms(self) -> int:

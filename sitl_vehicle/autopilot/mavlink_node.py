@@ -18,9 +18,13 @@ settings -> encoded bytes out (collected in ``outbuf``).  Rules:
   the wall clock), and a received message is handled only if its signature verifies with the key and its
   timestamp is fresh for its stream; the only unsigned ones let in are HEARTBEAT and RADIO_STATUS, as
   ArduPilot lets RADIO_STATUS in.  The rest are dropped: ``signature_rejected`` counts them all,
-  ``rejected_commands`` those that would command the vehicle (COMMAND_LONG/INT, SET_MODE,
-  SET_POSITION_TARGET_*, PARAM_SET, ...), and a forged message cannot advance a stream's timestamp
-  (:func:`network.mavlink_signing.harden_mavlink_signing`).
+  ``signature_rejected_<reason>`` by reason (``unsigned``, ``bad_signature``, ``replayed``: a timestamp
+  not newer than its stream's), ``rejected_commands`` those that would command the vehicle
+  (COMMAND_LONG/INT, SET_MODE, SET_POSITION_TARGET_*, PARAM_SET, SETUP_SIGNING, ...), and a forged
+  message cannot advance a stream's timestamp (:func:`network.mavlink_signing.harden_mavlink_signing`);
+* SETUP_SIGNING installs its key (``signing_key_installed``) and signs from then on, as ArduPilot does; a
+  vehicle that has a key takes it only signed with that key (the rule above), one without a key from
+  anyone who can reach its port (ArduPilot: its USB port).
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from network.geo import enu_to_ned as _enu_to_ned
 from network.geo import geodetic_to_enu
-from network.mavlink_signing import harden_mavlink_signing, signing_timestamp
+from network.mavlink_signing import SignatureVerdict, harden_mavlink_signing, signing_timestamp
 from sitl_vehicle.autopilot.params import ParamTable
 from sitl_vehicle.autopilot.state_machine import MASK_POS, FlightStack, TargetOutcome
 from sitl_vehicle.autopilot.telemetry import (
@@ -67,6 +71,7 @@ COMMANDING = frozenset(
         M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT,
         M.MAVLINK_MSG_ID_PARAM_SET,
         M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM,
+        M.MAVLINK_MSG_ID_SETUP_SIGNING,
     }
 )
 
@@ -100,14 +105,11 @@ class MavlinkNode:
         self.sink = _Sink()
         self.mav = mavlink.MAVLink(self.sink, srcSystem=sysid, srcComponent=M.MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
+        self._verdict: SignatureVerdict | None = None
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError(f"MAVLink signing key: {len(signing_key)} bytes, expected 32")
-            sg = self.mav.signing
-            sg.secret_key, sg.sign_outgoing = signing_key, True
-            sg.allow_unsigned_callback = self._allow_unsigned
-            sg.timestamp = signing_timestamp(time.time())
-            harden_mavlink_signing(self.mav)
+            self._sign(signing_key, signing_timestamp(time.time()))
         self.telemetry = Telemetry(self.mav, stack, home, uid=0x5E11_0000 + sysid)
         self.streams = StreamSchedule()
         self.counters: dict[str, int] = {}
@@ -120,10 +122,22 @@ class MavlinkNode:
                 self.streams.set_rate(msg_id, hz, 0.0)
 
     # ------------------------------------------------------------------------------------ plumbing
+    def _sign(self, key: bytes, timestamp: int) -> None:
+        """Sign everything sent with ``key`` from now on and take only what verifies (module docstring)."""
+        sg = self.mav.signing
+        sg.secret_key, sg.sign_outgoing = key, True
+        sg.allow_unsigned_callback = self._allow_unsigned
+        sg.timestamp = max(timestamp, signing_timestamp(time.time()))
+        sg.stream_timestamps.clear()
+        if self._verdict is None:
+            self._verdict = harden_mavlink_signing(self.mav)
+
     def _allow_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
         """pymavlink's question for a message without a valid signature: let it in?"""
+        reason = self._verdict.take() if self._verdict is not None else "unsigned"
         if msg_id in UNSIGNED_ALLOWED:
             return True
+        self.count(f"signature_rejected_{reason}")
         if msg_id in COMMANDING:
             self.count("rejected_commands")
         return False
@@ -374,8 +388,17 @@ class MavlinkNode:
     def _on_heartbeat(self, msg: mavlink.MAVLink_message) -> None:
         self.count("gcs_heartbeats")
 
+    def _on_setup_signing(self, msg: mavlink.MAVLink_message) -> None:
+        key = bytes(msg.secret_key)
+        if len(key) != 32 or key == bytes(32):
+            self.count("bad_setup_signing")
+            return
+        self._sign(key, int(msg.initial_timestamp))
+        self.count("signing_key_installed")
+
     _handlers = {
         M.MAVLINK_MSG_ID_HEARTBEAT: _on_heartbeat,
+        M.MAVLINK_MSG_ID_SETUP_SIGNING: _on_setup_signing,
         M.MAVLINK_MSG_ID_COMMAND_LONG: _on_command_long,
         M.MAVLINK_MSG_ID_COMMAND_INT: _on_command_int,
         M.MAVLINK_MSG_ID_SET_MODE: _on_set_mode,

@@ -93,3 +93,20 @@ def test_bad_signing_key_file_is_a_clear_exit_2(tmp_path):
         [*SITL, "--port", "0", "--signing-key-file", str(bad)], capture_output=True, text=True, timeout=30
     )
     assert r.returncode == 2 and "bad.key" in r.stderr and "32 raw bytes" in r.stderr
+
+
+def test_the_agent_installs_its_key_with_setup_signing_and_the_vehicle_signs_from_then_on(tmp_path):
+    key = write_key_file(tmp_path / "vehicle.key")
+    status = tmp_path / "status.json"
+    with sitl_process("--speedup", "4", "--ekf-delay", "0", "--status", str(status)) as sitl:  # no key
+        with VehicleLink(f"tcp:127.0.0.1:{sitl.port}", signing_key=key, setup_signing=True) as veh:
+            veh.connect(10.0)  # SETUP_SIGNING, then a HEARTBEAT that verifies with the key
+            assert veh.signing and veh.counters["setup_signing_sent"] == 1
+            veh.request_streams()
+            assert veh.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == M.MAV_RESULT_ACCEPTED
+        m = connect(sitl.port)  # an unsigned GCS is now ignored
+        m.mav.command_long_send(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 0, 0, 0, 0, 0, 0)  # disarm
+        assert m.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.5) is None
+        m.close()
+        c = _status(status)["counters"]
+    assert c["signing_key_installed"] == 1 and c["signature_rejected_unsigned"] >= 1
