@@ -3,8 +3,8 @@
 * Liveliness: tokens ``etc/<fleet>/alive/<id>`` (history on, so tokens declared before the monitor
   are seen; a DELETE arrives within ms of a process dying).
 * Status reports on ``etc/<fleet>/ready/<id>``, validated (:func:`network.mission.decode_status`, the id
-  must match the key); on opening and in :meth:`FleetMonitor.wait_for` the monitor also queries
-  ``ready/*`` for reports published before it started.  Bad ones are counted, never raised.
+  must match the key); on opening and every 0.5 s in :meth:`FleetMonitor.wait_for` the monitor also
+  queries ``ready/*`` for reports published before it started.  Bad ones are counted, never raised.
 * :meth:`FleetMonitor.announce` publishes a mission announcement on ``etc/<fleet>/mission`` and from then
   on answers queries on that key with it (for processes that start or restart later).
 
@@ -24,6 +24,9 @@ from network.keys import key_id
 from network.mission import AgentStatus, MissionAnnouncement, encode_mission
 from network.zenoh_config import ZenohSettings
 from network.zenoh_node import ZenohNode
+
+#: Wall seconds between two status queries while :meth:`FleetMonitor.wait_for` waits.
+QUERY_EVERY_S = 0.5
 
 
 class FleetMonitor(ZenohNode):
@@ -64,15 +67,17 @@ class FleetMonitor(ZenohNode):
         ids still missing (empty when all are there)."""
         want = sorted(set(ids))
         deadline = time.monotonic() + timeout
+        next_query = time.monotonic() + QUERY_EVERY_S
         while True:
             with self._cv:
                 missing = tuple(i for i in want if not self._has(i, state))
                 left = deadline - time.monotonic()
                 if not missing or left <= 0:
                     return missing
-                self._cv.wait(min(left, 0.5))
-                if all(self._has(i, state) for i in want):
+                self._cv.wait(min(left, QUERY_EVERY_S))
+                if all(self._has(i, state) for i in want) or time.monotonic() < next_query:
                     continue
+            next_query = time.monotonic() + QUERY_EVERY_S  # replies notify: never a query per reply
             self._query_status()
 
     def _has(self, i: int, state: str) -> bool:

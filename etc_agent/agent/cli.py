@@ -2,7 +2,8 @@
 
     etc-agent --scenario FILE --id I --mavlink URL --zenoh ENDPOINT [--zenoh ENDPOINT ...]
               [--comm etc|periodic:HZ] [--speedup K] [--rate HZ] [--log DIR] [--origin LAT,LON,ALT]
-              [--refresh S] [--rejoin] [--fleet-key-file PATH] [--signing-key-file PATH]
+              [--refresh S] [--rejoin] [--fleet-key-file PATH] [--signing-key-file PATH [--setup-signing]]
+              [--tls-ca PEM --tls-cert PEM --tls-key PEM]
               [--clock-max-offset S [--clock-source ntp|gps|system]] [--vehicle-clock-min RATIO] [--dry-run]
               [--feedforward pace|full|none] [--arrival-timeout S]
 
@@ -24,7 +25,11 @@ Zenoh: the agent is a client of the fleet's router; every ``--zenoh`` endpoint i
 (zenoh connects to the first that answers).  ``--fleet-key-file`` (:class:`network.auth.FleetSecret`): the
 session logs in with the fleet's credentials and samples go out and are accepted only as authenticated
 version 2 packets.  ``--signing-key-file``: MAVLink 2 signing on the vehicle link (the autopilot needs the
-same key).  A key file that cannot be used is a one-line message and exit 2.
+same key; ``--setup-signing`` first installs it on the autopilot with SETUP_SIGNING, see
+:meth:`etc_agent.agent.vehicle_link.VehicleLink.setup_signing`).  ``--tls-ca/--tls-cert/--tls-key``
+(:mod:`network.tls`): the session speaks zenoh TLS (``tls/`` endpoints) with this agent's certificate,
+whose common name ``agent-<id>`` the router's access control knows it by.  A key, certificate or key file
+that cannot be used is a one-line message and exit 2.
 
 Clock: at step 3 the announcement's ``sent`` (the operator's wall time of sending) gives
 ``offset = wall at receipt - sent``, logged as info "clock offset" (``offset_s``).  With
@@ -91,6 +96,7 @@ from network.clock import CLOCK_SOURCES, ClockPart, clock_offset_problem
 from network.geo import LocalFrame
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, load_scenario
+from network.tls import add_tls_arguments, tls_from_args
 from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
 
 #: Mission seconds after t_f an agent keeps flying, waiting for its vehicle to cross the arrival plane.
@@ -168,6 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--fleet-key-file", type=Path, help="fleet key: zenoh credentials and packet MACs")
     p.add_argument("--signing-key-file", type=Path, help="MAVLink 2 signing key of the vehicle link")
+    p.add_argument(
+        "--setup-signing",
+        action="store_true",
+        help="install the signing key on the autopilot (SETUP_SIGNING) before signing the link",
+    )
+    add_tls_arguments(p, "this agent (common name agent-<id>)")
     p.add_argument(
         "--clock-max-offset",
         type=positive,
@@ -658,6 +670,9 @@ def main(argv: list[str] | None = None) -> int:
         sc.vehicle(args.id)
         secret = FleetSecret.load(args.fleet_key_file)  # KeyFileError is a ValueError
         signing_key = read_key_file(args.signing_key_file) if args.signing_key_file else None
+        if args.setup_signing and signing_key is None:
+            raise ValueError("--setup-signing needs --signing-key-file (the key to install)")
+        tls = tls_from_args(args)  # TlsError is a ValueError
     except (ValueError, KeyError, EndpointError) as exc:
         print(f"etc-agent: {exc}", file=sys.stderr)
         return 2
@@ -668,6 +683,7 @@ def main(argv: list[str] | None = None) -> int:
         connect=tuple(args.zenoh),
         allow_non_loopback=args.allow_non_loopback,
         auth=client_auth(secret),
+        tls=None if tls is None else tls.zenoh(),
     )
     ended = False
     state, detail, code = "stopped", "", 0
@@ -677,7 +693,8 @@ def main(argv: list[str] | None = None) -> int:
         ) as peer:
             try:
                 peer.report("starting")
-                with VehicleLink(args.mavlink, signing_key=signing_key) as veh:
+                link = VehicleLink(args.mavlink, signing_key=signing_key, setup_signing=args.setup_signing)
+                with link as veh:
                     state, detail, code = _run(agent, args, veh, peer)
             except (AgentError, LinkError) as exc:  # reported while the session is still open
                 state, detail, code = "failed", str(exc), 1

@@ -12,6 +12,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from network.tls import TlsFiles, tls_argv
+
 
 @dataclass(frozen=True)
 class AgentInvocation:
@@ -30,6 +32,8 @@ class AgentInvocation:
     allow_non_loopback: bool = False
     fleet_key_file: Path | None = None
     signing_key_file: Path | None = None
+    setup_signing: bool = False
+    tls: TlsFiles | None = None
     clock_max_offset: float | None = None
     clock_source: str = "ntp"
     dry_run: bool = False
@@ -58,6 +62,9 @@ class AgentInvocation:
             argv += ["--fleet-key-file", str(self.fleet_key_file)]
         if self.signing_key_file is not None:
             argv += ["--signing-key-file", str(self.signing_key_file)]
+        if self.setup_signing:
+            argv.append("--setup-signing")
+        argv += tls_argv(self.tls)
         if self.dry_run:
             argv.append("--dry-run")
         if self.log_level != "info":

@@ -76,12 +76,13 @@ def sitl_process(*extra: str, tmp: Path | None = None) -> Iterator[SitlProcess]:
 
 @contextlib.contextmanager
 def gate_process(
-    scenario: Path, tmp: Path, *extra: str, port: int | None = None
+    scenario: Path, tmp: Path, *extra: str, port: int | None = None, proto: str = "tcp"
 ) -> Iterator[tuple[Child, str]]:
-    """``etc-gate`` for ``scenario`` on loopback ``port`` (a free one by default) with ``extra`` flags; its
-    output in ``tmp/gate_process.log`` and, for a keyed gate, its usrpwd dictionary under ``tmp``.
-    Yields (child, endpoint) once READY; ended by pid at the end."""
-    ep = f"tcp/127.0.0.1:{port or free_tcp_port()}"
+    """``etc-gate`` for ``scenario`` on loopback ``port`` (a free one by default) over ``proto`` (``tls``
+    with the ``--tls-*`` flags in ``extra``) with ``extra`` flags; its output in ``tmp/gate_process.log``
+    and, for a keyed gate, its usrpwd dictionary under ``tmp``.  Yields (child, endpoint) once READY; ended
+    by pid at the end."""
+    ep = f"{proto}/127.0.0.1:{port or free_tcp_port()}"
     cmd = [
         sys.executable,
         "-u",

@@ -1,7 +1,7 @@
 """``etc-gate``: run the topology gate of a scenario as a zenoh router on a loopback endpoint.
 
     etc-gate --scenario FILE [--listen tcp/127.0.0.1:PORT] [--log DIR] [--status PATH]
-             [--fleet-key-file PATH]
+             [--fleet-key-file PATH] [--tls-ca PEM --tls-cert PEM --tls-key PEM]
 
 Prints one line ``READY <endpoint>`` (flushed) once the router listens; runs until SIGTERM or SIGINT, then
 closes the session, flushes the logs, writes the final status and exits 0.  Exit 2 on a bad scenario,
@@ -10,6 +10,11 @@ endpoint or key file (with the reason on stderr).
 ``--fleet-key-file``: the fleet key (:mod:`network.auth`); the router then admits only zenoh sessions with
 the fleet's user and password (its dictionary is written to a private temporary folder, removed at exit)
 and the gate forwards only authenticated (version 2) packets.
+
+``--tls-ca/--tls-cert/--tls-key`` (:mod:`network.tls`): the router listens on TLS only (``tls/``
+endpoints; the default is ``tls/127.0.0.1:<a free port>``), admits only sessions with a certificate of
+the fleet's CA, and applies the fleet's access control rules by certificate common name
+(:mod:`network.acl`); zenoh logs every refused message to stderr (``is unauthorized to``).
 """
 
 from __future__ import annotations
@@ -21,10 +26,14 @@ import sys
 import threading
 from pathlib import Path
 
+import zenoh
+
 from network import diagnostics
+from network.acl import ACL_LOG_FILTER, fleet_access_control
 from network.auth import FleetSecret, KeyFileError, packet_key
 from network.gate.process import Gate
 from network.scenario import ScenarioError, load_scenario
+from network.tls import TlsError, add_tls_arguments, tls_from_args
 from network.zenoh_config import EndpointError, ZenohSettings, free_tcp_port
 
 
@@ -45,6 +54,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--log", type=Path, help="directory for gate_events.jsonl")
     p.add_argument("--status", type=Path, help="status JSON path (rewritten every 0.5 s and at exit)")
     p.add_argument("--fleet-key-file", type=Path, help="fleet key: authenticate sessions and packets")
+    add_tls_arguments(p, "the gate (common name gate)")
     diagnostics.add_log_level(p)
     return p.parse_args(argv)
 
@@ -56,7 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scenario = load_scenario(args.scenario)
         secret = FleetSecret.load(args.fleet_key_file)
-        listen = tuple(args.listen or [f"tcp/127.0.0.1:{free_tcp_port()}"])
+        tls = tls_from_args(args)
+        proto = "tcp" if tls is None else "tls"
+        listen = tuple(args.listen or [f"{proto}/127.0.0.1:{free_tcp_port()}"])
         if secret is not None:
             dictionary = secret.write_dictionary()
         settings = ZenohSettings(
@@ -65,9 +77,13 @@ def main(argv: list[str] | None = None) -> int:
             connect=tuple(args.connect),
             allow_non_loopback=args.allow_non_loopback,
             auth=secret.zenoh_auth(dictionary) if secret is not None else None,
+            tls=None if tls is None else tls.zenoh(),
+            access_control=None if tls is None else fleet_access_control(scenario.fleet, scenario.ids),
         ).validated()
+        if tls is not None:
+            zenoh.init_log_from_env_or(ACL_LOG_FILTER)
         return _serve(scenario, settings, args, packet_key(secret))
-    except (ScenarioError, EndpointError, KeyFileError) as exc:
+    except (ScenarioError, EndpointError, KeyFileError, TlsError) as exc:
         print(f"etc-gate: {exc}", file=sys.stderr)
         return 2
     finally:
