@@ -5,11 +5,12 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
               [--arducopter-bin PATH] [--arducopter-defaults PATH] [--px4-dir PATH] [--origin LAT,LON,ALT]
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
-              [--fleet-key-file PATH] [--feedforward pace|full|none]
+              [--fleet-key-file PATH] [--secure] [--feedforward pace|full|none]
 etc-fleet report DIR
 etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
 etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
 etc-fleet host   DEPLOY.toml            (what this host's deployment file lists: agent, gate or both)
+etc-fleet certs  SCENARIO --out DIR [--gate-host IP ...] [--days D]   (a fleet's certificates: tls_dir)
 (``host``, ``status`` and ``start`` are for a fleet deployed host by host: :mod:`etc_agent.fleet.host_cli`,
 :mod:`etc_agent.fleet.operator_cli`.)
 
@@ -18,6 +19,10 @@ etc-fleet host   DEPLOY.toml            (what this host's deployment file lists:
 real autopilot SITL instance per vehicle (:mod:`etc_agent.fleet.autopilot_sitl`) from ``--arducopter-bin``
 (default: env ETC_ARDUCOPTER; ``--arducopter-defaults``, default copter.parm beside it) or ``--px4-dir``
 (default: env ETC_PX4, the folder holding bin/px4 and etc/), booted at the origin.
+
+``--secure``: zenoh mutual TLS with a fresh CA and a certificate per process, the router's access control
+by certificate, and MAVLink 2 signing on the bundled vehicles (:mod:`etc_agent.fleet.supervisor`,
+docs/reference/security.md).
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from network import diagnostics
 from network.auth import FleetSecret
 from network.cli_args import CliParser, Triple, nonneg, positive
 from network.scenario import ScenarioError, load_scenario
+from network.tls import DEFAULT_DAYS, TlsError, issue_fleet_certificates
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,12 +123,28 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="fleet key: the gate admits and forwards only the fleet's sessions and packets",
     )
+    r.add_argument(
+        "--secure",
+        action="store_true",
+        help="zenoh mutual TLS + access control by certificate, MAVLink signing on the bundled vehicles",
+    )
     r.add_argument("--no-figures", action="store_true")
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
     rep.add_argument("dir", type=Path)
     add_operator_commands(sub)
     add_sweep_commands(sub)
+    ce = sub.add_parser("certs", help="issue a fleet's CA and certificates (gate, monitor, one per agent)")
+    ce.add_argument("scenario")
+    ce.add_argument("--out", type=Path, required=True, help="folder to write (a deployment's tls_dir)")
+    ce.add_argument(
+        "--gate-host",
+        action="append",
+        default=None,
+        metavar="IP",
+        help="an address the agents reach the gate at (repeatable; default 127.0.0.1)",
+    )
+    ce.add_argument("--days", type=positive, default=DEFAULT_DAYS, help="validity in days")
     h = sub.add_parser("host", help="run this host's part of a fleet deployed host by host")
     h.add_argument("deploy", type=Path, help="this host's deployment file")
     for sp in (r, h):
@@ -142,6 +164,15 @@ def main(argv: list[str] | None = None) -> int:
         return run_operator(args)
     if args.cmd in ("sweep", "sweep-plot"):
         return run_command(args)
+    if args.cmd == "certs":
+        try:
+            ids = load_scenario(args.scenario).ids
+            files = issue_fleet_certificates(args.out, ids, tuple(args.gate_host or ["127.0.0.1"]), args.days)
+        except (ScenarioError, TlsError) as exc:
+            print(f"etc-fleet: {exc}", file=sys.stderr)
+            return 2
+        print(f"{args.out}: ca.pem and {', '.join(files)} (give each host ca.pem and its own files)")
+        return 0
     if args.cmd == "host":
         from etc_agent.fleet.host_cli import run_host
 
@@ -166,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"--vehicles external needs {sc.n} MAVLink URLs (--vehicle-urls or vehicles.mavlink)")
     elif args.vehicle_urls:
         ap.error("--vehicle-urls needs --vehicles external")
+    if args.secure and args.inprocess:
+        ap.error("--secure protects the links between processes; --inprocess has none")
     if args.inprocess and urls is not None:
         ap.error("--inprocess flies the bundled vehicle cores; it cannot fly external vehicles")
     for flag, kind in (
@@ -219,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         arducopter_defaults=args.arducopter_defaults,
         px4_dir=px4_dir,
         log_level=args.log_level,
+        secure=args.secure,
     )
     out, summary = run_fleet(opts)
     keys = (
@@ -231,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         "max_gamma_spread_after_10s",
         "min_separation_m",
         "rejected_packets",
+        "acl_refused",
         "mission_wall_s",
         "restarts",
         "interrupted",

@@ -23,6 +23,8 @@ the router).  Format 1::
     [security]                       # every field optional
     fleet_key_file = "/etc/etc-fleet/fleet.key"               # the fleet key (network/auth.py)
     mavlink_signing_key_file = "/etc/etc-fleet/uav3.mavkey"   # 32-byte MAVLink 2 signing key
+    setup_signing = false            # install that key on the autopilot first (SETUP_SIGNING)
+    tls_dir = "/etc/etc-fleet/tls"   # the fleet's certificates (etc-fleet certs): zenoh mutual TLS
 
     [agent]                          # this host flies vehicle ``id``
     id = 3
@@ -39,13 +41,17 @@ the router).  Format 1::
     status = "/var/log/etc-fleet/gate/status.json"
 
 Zenoh.  etc-agent is always a zenoh client (of the gate's router, through which every sample goes): an
-``[agent]`` host with ``zenoh.mode`` other than ``client`` is refused.  Endpoints are ``tcp/`` or ``udp/``
-(zenoh TLS / QUIC need certificates etc-fleet does not configure: the fleet key authenticates instead).
+``[agent]`` host with ``zenoh.mode`` other than ``client`` is refused.  Endpoints are ``tcp/`` or ``udp/``,
+or, with ``security.tls_dir``, ``tls/`` only (QUIC is not configured).
 
 Security.  ``fleet_key_file`` (:class:`network.auth.FleetSecret`): the gate admits only zenoh sessions
 with the fleet's credentials and forwards only packets with the fleet's MAC; agents and the operator's
 commands use the same key.  ``mavlink_signing_key_file``: the agent signs every MAVLink message and accepts
-only signed ones (the autopilot needs the same key).  Both files are read (and checked) at validation.
+only signed ones (the autopilot needs the same key; ``setup_signing`` installs it with SETUP_SIGNING).
+``tls_dir`` (:mod:`network.tls`, a folder ``etc-fleet certs`` wrote, or the part of it this host needs:
+``ca.pem`` and its members' files): zenoh mutual TLS with the router's access control by certificate; the
+gate uses ``gate.pem`` / ``gate.key``, the agent ``agent-<id>.*``, the operator's commands ``monitor.*``.
+Every file is read (and checked) at validation, the operator's when a command uses it.
 
 Mission clock.  Every process computes ``t = speedup * (wall - epoch)`` from its own wall clock, so the hosts'
 clocks must agree (NTP on the radio network, or GPS time / PPS on each vehicle).  Offset measurement: the
@@ -70,7 +76,8 @@ from etc_agent.coordination.trigger import parse_comm
 from network.auth import FleetSecret, KeyFileError, client_auth, read_key_file
 from network.clock import CLOCK_SOURCES, ClockPart
 from network.scenario import Scenario, ScenarioError, Threshold, _Checker, load_scenario
-from network.zenoh_config import EndpointError, ZenohSettings
+from network.tls import GATE, MONITOR, TlsError, TlsFiles, agent_name, load_tls, member_files, tls_argv
+from network.zenoh_config import EndpointError, ZenohSettings, parse_endpoint
 
 FORMAT = 1
 MODES = ("client", "peer")
@@ -97,6 +104,8 @@ class ZenohPart:
 class SecurityPart:
     fleet_key_file: Path | None = None  # etc-gate / etc-agent / etc-fleet --fleet-key-file
     mavlink_signing_key_file: Path | None = None  # etc-agent --signing-key-file
+    setup_signing: bool = False  # etc-agent --setup-signing
+    tls_dir: Path | None = None  # the fleet's certificates (network.tls): gate, agent, monitor
 
 
 @dataclass(frozen=True)
@@ -170,17 +179,18 @@ def _path(c: _Checker, tbl: dict, key: str, where: str, base: Path, must_exist: 
     return p
 
 
-def _endpoints(c: _Checker, eps: tuple[str, ...], where: str, allow: bool) -> None:
+def _endpoints(c: _Checker, eps: tuple[str, ...], where: str, allow: bool, tls: bool) -> None:
     for k, ep in enumerate(eps):
         try:
-            ZenohSettings("peer", listen=(ep,), allow_non_loopback=allow).validated()
+            proto = parse_endpoint(ep, allow_non_loopback=allow)[0]
         except EndpointError as exc:
             c.problems.append(f"{where}[{k}]: {exc}")
             continue
-        if ep.split("/", 1)[0] in ("tls", "quic"):
+        if proto == "quic" or (proto == "tls") != tls:
             c.problems.append(
-                f"{where}[{k}]: {ep!r}: zenoh TLS / QUIC is not configured by etc-fleet; use tcp/ "
-                "(security.fleet_key_file authenticates sessions and packets)"
+                f"{where}[{k}]: {ep!r}: with security.tls_dir every endpoint is tls/"
+                if tls
+                else f"{where}[{k}]: {ep!r}: zenoh TLS needs security.tls_dir (QUIC is not configured)"
             )
 
 
@@ -223,8 +233,10 @@ def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) 
         c.bad("zenoh.mode", mode, f"one of {', '.join(MODES)} (the gate is always a router)")
     allow = _bool(c, z, "allow_non_loopback", "zenoh")
     zp = ZenohPart(mode, _strings(c, z, "connect", "zenoh"), _strings(c, z, "listen", "zenoh"), allow)
-    _endpoints(c, zp.connect, "zenoh.connect", allow)
-    _endpoints(c, zp.listen, "zenoh.listen", allow)
+    se = c.table(doc, "security", "security", required=False)
+    tls = "tls_dir" in se
+    _endpoints(c, zp.connect, "zenoh.connect", allow, tls)
+    _endpoints(c, zp.listen, "zenoh.listen", allow, tls)
 
     ck = c.table(doc, "clock", "clock", required=False)
     c.unknown(ck, {"source", "max_offset_s"}, "clock")
@@ -236,13 +248,27 @@ def parse_deployment(doc: dict, path: str = "<memory>", base: Path = Path(".")) 
         max_off = c.number(ck, "max_offset_s", "clock", None, lambda x: x > 0, "a time > 0 s")
     clock = ClockPart(source, max_off)
 
-    se = c.table(doc, "security", "security", required=False)
     sec_files = ("fleet_key_file", "mavlink_signing_key_file")
-    c.unknown(se, set(sec_files), "security")
-    security = SecurityPart(**{k: _key_file(c, se, k, base) for k in sec_files})
+    c.unknown(se, {*sec_files, "setup_signing", "tls_dir"}, "security")
+    tls_dir = _path(c, se, "tls_dir", "security", base, must_exist=False) if tls else None
+    if tls_dir is not None and not tls_dir.is_dir():
+        c.bad("security.tls_dir", se["tls_dir"], f"no such folder ({tls_dir})")
+    security = SecurityPart(
+        **{k: _key_file(c, se, k, base) for k in sec_files},
+        setup_signing=_bool(c, se, "setup_signing", "security"),
+        tls_dir=tls_dir,
+    )
+    if security.setup_signing and security.mavlink_signing_key_file is None:
+        c.problems.append("security.setup_signing: needs security.mavlink_signing_key_file (the key)")
 
     agent = _agent(c, doc, scenario, base) if "agent" in doc else None
-    gate = _gate(c, doc, base, allow) if "gate" in doc else None
+    gate = _gate(c, doc, base, allow, tls) if "gate" in doc else None
+    if tls_dir is not None and tls_dir.is_dir():
+        for role in ([GATE] if gate is not None else []) + ([agent_name(agent.id)] if agent else []):
+            try:
+                _tls_files(tls_dir, role)
+            except TlsError as exc:
+                c.problems.append(f"security.tls_dir: {exc}")
     if agent is None and gate is None and not c.problems:
         c.problems.append("this host runs nothing: add an [agent] or a [gate] table")
     if agent is not None and not zp.connect:
@@ -296,11 +322,11 @@ def _agent(c: _Checker, doc: dict, scenario: Scenario | None, base: Path) -> Age
     return AgentPart(vid, url, comm, rate, base / log_dir, origin, dry)
 
 
-def _gate(c: _Checker, doc: dict, base: Path, allow: bool) -> GatePart:
+def _gate(c: _Checker, doc: dict, base: Path, allow: bool, tls: bool) -> GatePart:
     g = c.table(doc, "gate", "gate")
     c.unknown(g, {"connect", "log_dir", "status"}, "gate")
     connect = _strings(c, g, "connect", "gate")
-    _endpoints(c, connect, "gate.connect", allow)
+    _endpoints(c, connect, "gate.connect", allow, tls)
     log_dir = _path(c, g, "log_dir", "gate", base, must_exist=False)
     status = _path(c, g, "status", "gate", base, must_exist=False)
     return GatePart(connect, log_dir, status)
@@ -316,6 +342,12 @@ def load_deployment(path: str | Path) -> Deployment:
     except tomllib.TOMLDecodeError as exc:
         raise DeployError(str(p), [f"not valid TOML: {exc}"]) from None
     return parse_deployment(doc, str(p), p.parent)
+
+
+def _tls_files(tls_dir: Path, name: str) -> TlsFiles:
+    """Member ``name``'s checked files in ``tls_dir`` (TlsError naming the file)."""
+    f = member_files(tls_dir, name)
+    return load_tls(f.ca, f.certificate, f.private_key)
 
 
 # -- command lines ----------------------------------------------------------------------------------
@@ -337,6 +369,8 @@ def to_agent_argv(d: Deployment) -> list[str]:
         allow_non_loopback=d.zenoh.allow_non_loopback,
         fleet_key_file=s.fleet_key_file,
         signing_key_file=s.mavlink_signing_key_file,
+        setup_signing=s.setup_signing,
+        tls=None if s.tls_dir is None else member_files(s.tls_dir, agent_name(a.id)),
         clock_max_offset=d.clock.max_offset_s,
         clock_source=d.clock.source,
         dry_run=a.dry_run,
@@ -361,14 +395,25 @@ def to_gate_argv(d: Deployment) -> list[str]:
         argv += ["--status", str(g.status)]
     if d.security.fleet_key_file is not None:
         argv += ["--fleet-key-file", str(d.security.fleet_key_file)]
+    if d.security.tls_dir is not None:
+        argv += tls_argv(member_files(d.security.tls_dir, GATE))
     return argv
 
 
-def operator_settings(d: Deployment, fleet_key_file: Path | None = None) -> ZenohSettings:
+def operator_settings(
+    d: Deployment, fleet_key_file: Path | None = None, tls: TlsFiles | None = None
+) -> ZenohSettings:
     """The zenoh session an operator on this host opens to watch and start the fleet, with the fleet
-    key's credentials (``fleet_key_file``, else the deployment's; reads the key: KeyFileError)."""
+    key's credentials (``fleet_key_file``, else the deployment's; reads the key: KeyFileError) and TLS
+    files (``tls``, else the monitor's in the deployment's ``tls_dir``: TlsError if unusable)."""
     eps = d.zenoh.connect or d.zenoh.listen
     secret = FleetSecret.load(fleet_key_file or d.security.fleet_key_file)
+    if tls is None and d.security.tls_dir is not None:
+        tls = _tls_files(d.security.tls_dir, MONITOR)
     return ZenohSettings(
-        "client", connect=eps, allow_non_loopback=d.zenoh.allow_non_loopback, auth=client_auth(secret)
+        "client",
+        connect=eps,
+        allow_non_loopback=d.zenoh.allow_non_loopback,
+        auth=client_auth(secret),
+        tls=None if tls is None else tls.zenoh(),
     )

@@ -5,7 +5,8 @@
                      [--ready-timeout S] [--wait]
     (either command: --deploy HOST.toml instead of --zenoh/--scenario/--speedup, see
     etc_agent/fleet/deploy.py;
-    --fleet-key-file PATH for a keyed router, else the deployment's security.fleet_key_file)
+    --fleet-key-file PATH for a keyed router, else the deployment's security.fleet_key_file;
+    --tls-ca/--tls-cert/--tls-key for a secure one, else the monitor's files in security.tls_dir)
 
 Both connect to the fleet's router as a zenoh client on explicit endpoints and watch it with
 :class:`network.fleet_monitor.FleetMonitor`: liveliness tokens ``etc/<fleet>/alive/<id>`` say which agents
@@ -41,6 +42,7 @@ from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
 from network.mission import AgentStatus, MissionAnnouncement
 from network.scenario import Scenario, ScenarioError, load_scenario
+from network.tls import add_tls_arguments, tls_from_args
 from network.zenoh_config import EndpointError, ZenohSettings
 
 TERMINAL = ("arrived", "stopped", "failed")
@@ -219,6 +221,7 @@ def add_operator_commands(sub: argparse._SubParsersAction) -> None:
         s.add_argument(
             "--fleet-key-file", type=Path, help="the fleet key (default: the deployment's, if any)"
         )
+        add_tls_arguments(s, "the operator (common name monitor; default: the deployment's tls_dir)")
     st = sub.choices["status"]
     st.add_argument("--fleet", help="fleet name (when no scenario is given)")
     st.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -241,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _resolve(args: argparse.Namespace) -> tuple[ZenohSettings, Scenario | None, float]:
     if args.deploy is not None:
         d = load_deployment(args.deploy)
-        settings = operator_settings(d, args.fleet_key_file)
+        settings = operator_settings(d, args.fleet_key_file, tls_from_args(args))
         return settings, d.scenario, getattr(args, "speedup", None) or d.speedup
     if not args.zenoh:
         raise EndpointError("give --zenoh ENDPOINT (the fleet's router) or --deploy FILE")
@@ -250,6 +253,7 @@ def _resolve(args: argparse.Namespace) -> tuple[ZenohSettings, Scenario | None, 
         connect=tuple(args.zenoh),
         allow_non_loopback=args.allow_non_loopback,
         auth=client_auth(FleetSecret.load(args.fleet_key_file)),
+        tls=None if (tls := tls_from_args(args)) is None else tls.zenoh(),
     )
     settings.validated()
     sc = load_scenario(args.scenario) if args.scenario is not None else None

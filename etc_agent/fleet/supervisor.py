@@ -38,6 +38,15 @@ Each crash and restart is recorded in ``summary.json`` (``restarts``) and every 
 
 Fleet key (``fleet_key_file``, :mod:`network.auth`): given to the gate and every agent as
 ``--fleet-key-file``, and the launcher's FleetMonitor session logs in with the same credentials.
+
+Secure (``secure``): a fresh CA and one certificate per process (:func:`network.tls.issue_fleet_certificates`)
+in ``tls/`` of the run folder and one MAVLink 2 signing key per bundled vehicle in ``mavlink/``
+(``vehicle_<id>.key``; private keys mode 0600, folders 0700).  The gate listens on ``tls/127.0.0.1:PORT``
+only, with mutual TLS and the fleet's access control (:mod:`network.acl`); every agent and the launcher's
+FleetMonitor connect with their own certificate; each bundled vehicle takes only commands signed with its
+key and its agent signs them (external and real-autopilot vehicles keep their own MAVLink setup).  The
+summary counts the messages the router refused (``acl_refused``, from its log:
+:mod:`etc_agent.records.acl_log`).
 """
 
 from __future__ import annotations
@@ -59,13 +68,15 @@ from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet import autopilot_sitl
 from etc_agent.fleet.child import Child, ChildError, start_child, stop_children
 from etc_agent.fleet.inprocess import run_inprocess, sitl_vehicles
+from etc_agent.records.acl_log import refusals
 from etc_agent.records.agent_log import AgentLog, read_agent_log, read_last_tick, record_to_json
 from etc_agent.records.gate_log import read_gate_log, read_gate_status
 from etc_agent.records.summary import summarize
-from network.auth import FleetSecret, client_auth
+from network.auth import FleetSecret, client_auth, write_key_file
 from network.fleet_monitor import FleetMonitor
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, parse_scenario
+from network.tls import GATE, MONITOR, TlsFiles, agent_name, issue_fleet_certificates, tls_argv
 from network.zenoh_config import ZenohSettings, free_tcp_port
 
 VEHICLES = ("bundled", "external", *autopilot_sitl.KINDS)
@@ -112,8 +123,11 @@ class FleetOptions:
     arducopter_bin: Path | None = None  # vehicles arducopter: the arducopter SITL binary
     arducopter_defaults: Path | None = None  # its parameter defaults (None: copter.parm beside the binary)
     px4_dir: Path | None = None  # vehicles px4: the folder holding bin/px4 and etc/
+    secure: bool = False  # zenoh mutual TLS + access control, MAVLink signing on bundled vehicles
 
     def __post_init__(self) -> None:
+        if self.secure and self.inprocess:
+            raise ValueError("secure protects the processes' links; the in-process fleet has none")
         if self.vehicles not in VEHICLES:
             raise ValueError(f"vehicles {self.vehicles!r}: expected one of {', '.join(VEHICLES)}")
         if self.vehicles in autopilot_sitl.KINDS and (self.vehicle_urls is not None or self.inprocess):
@@ -165,6 +179,8 @@ class Fleet:
         self.restarts: list[dict] = []
         self.mission: MissionAnnouncement | None = None
         self.secret = FleetSecret.load(opts.fleet_key_file)  # KeyFileError before anything starts
+        self.tls: dict[str, TlsFiles] = {}  # secure: each process's TLS files by common name
+        self.signing_keys: dict[int, Path] = {}  # secure: each bundled vehicle's MAVLink signing key
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.opts.speedup
@@ -239,7 +255,9 @@ class Fleet:
         for stale in (EPOCH_FILE, EPOCH_FILE + ".tmp"):  # a reused run folder: not this mission's epoch
             (self.out / stale).unlink(missing_ok=True)
         port = free_tcp_port()
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.endpoint = f"{'tls' if o.secure else 'tcp'}/127.0.0.1:{port}"
+        if o.secure:
+            self.issue_credentials()
         py = "-m"
         gate = self.start(
             "gate",
@@ -255,6 +273,7 @@ class Fleet:
                 "--status",
                 str(self.out / "gate" / "status.json"),
                 *self.key_args(),
+                *tls_argv(self.tls.get(GATE)),
                 *self.log_level_args(),
             ],
         )
@@ -289,6 +308,7 @@ class Fleet:
                         str(self.out / f"vehicle_{v.id}_status.json"),
                         "--epoch-file",  # so that the scenario's wind gusts blow in mission time
                         str(self.out / EPOCH_FILE),
+                        *self.signing_args(v.id),
                         *self.log_level_args(),
                     ],
                 )
@@ -316,6 +336,8 @@ class Fleet:
                 refresh=o.refresh,
                 feedforward=o.feedforward,
                 fleet_key_file=None if key is None else Path(key).resolve(),
+                signing_key_file=self.signing_keys.get(v.id),
+                tls=self.tls.get(agent_name(v.id)),
                 log_level=o.log_level,
             )
             argv = [py, "etc_agent.agent.cli", *agent.argv()]
@@ -363,6 +385,24 @@ class Fleet:
                 raise FleetError(str(exc)) from None
             self.urls[vid] = sp.spec.url
 
+    def issue_credentials(self) -> None:
+        """Secure: the fleet's certificates in ``tls/`` and a signing key per bundled vehicle in
+        ``mavlink/`` of the run folder (module docstring)."""
+        sc = self.sc
+        self.tls = issue_fleet_certificates((self.out / "tls").resolve(), sc.ids)
+        if self.opts.vehicles == "bundled" and self.opts.vehicle_urls is None:
+            keys = (self.out / "mavlink").resolve()
+            keys.mkdir(exist_ok=True)
+            os.chmod(keys, 0o700)
+            for vid in sc.ids:
+                self.signing_keys[vid] = keys / f"vehicle_{vid}.key"
+                write_key_file(self.signing_keys[vid])
+
+    def signing_args(self, vid: int) -> list[str]:
+        """``--signing-key-file PATH`` for a bundled vehicle, when the fleet signs its MAVLink."""
+        k = self.signing_keys.get(vid)
+        return [] if k is None else ["--signing-key-file", str(k)]
+
     def log_level_args(self) -> list[str]:
         """``--log-level LEVEL`` for every child, unless it is the default."""
         return [] if self.opts.log_level == "info" else ["--log-level", self.opts.log_level]
@@ -380,6 +420,9 @@ class Fleet:
             "speedup": self.opts.speedup,
             "comm": self.opts.comm,
             "refresh_s": self.opts.refresh,
+            "secure": self.opts.secure,
+            "tls": {cn: str(f.certificate) for cn, f in self.tls.items()},
+            "mavlink_signing": sorted(self.signing_keys),
             "vehicles": [{"id": vid, "mavlink": url} for vid, url in sorted(self.urls.items())],
             "autopilots": [
                 {
@@ -403,7 +446,13 @@ class Fleet:
     def fly(self) -> float:
         """Wait for every agent to be ready, announce the start, follow the mission; returns its wall time."""
         o, sc = self.opts, self.sc
-        settings = ZenohSettings(mode="client", connect=(self.endpoint,), auth=client_auth(self.secret))
+        tls = self.tls.get(MONITOR)
+        settings = ZenohSettings(
+            mode="client",
+            connect=(self.endpoint,),
+            auth=client_auth(self.secret),
+            tls=None if tls is None else tls.zenoh(),
+        )
         with FleetMonitor(sc.fleet, settings) as mon:
             deadline = time.monotonic() + self.wall(o.ready_timeout)
             missing = tuple(sc.ids)
@@ -559,6 +608,8 @@ def run_processes(opts: FleetOptions) -> tuple[Path, dict]:
         "refresh_s": opts.refresh,
         "exit_codes": {c.name: c.proc.returncode for c in fleet.children},
     }
+    if opts.secure:
+        extra["acl_refused"] = refusals(fleet.out / "logs" / "gate.log")
     return fleet.out, summarize_run(fleet.out, fleet.sc, extra)
 
 

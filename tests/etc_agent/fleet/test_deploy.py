@@ -27,6 +27,7 @@ from network.clock import ClockPart, clock_offset_problem
 from network.gate.cli import parse_args as gate_args
 from network.geo import LocalFrame
 from network.scenario import load_scenario
+from network.tls import issue_fleet_certificates
 from tests.paths import PAPER
 
 VEHICLE = f"""
@@ -177,14 +178,14 @@ def test_security_takes_only_what_exists_and_checks_the_key_files(tmp_path):
     with pytest.raises(DeployError) as ei:
         load_deployment(write(tmp_path, VEHICLE.replace("[agent]", extra)))
     text = "\n".join(ei.value.problems)
-    allowed = "(allowed: fleet_key_file, mavlink_signing_key_file)"
+    allowed = "(allowed: fleet_key_file, mavlink_signing_key_file, setup_signing, tls_dir)"
     assert f"security.zenoh_user: unknown field {allowed}" in text
     assert f"security.tls_root_ca: unknown field {allowed}" in text
     assert "security.fleet_key_file: key file" in text and "64 hex digits" in text
     assert "security.mavlink_signing_key_file = 'nowhere.key': no such file" in text
 
 
-def test_an_agent_is_always_a_zenoh_client_and_tls_endpoints_are_refused(tmp_path):
+def test_an_agent_is_always_a_zenoh_client_and_tls_endpoints_need_a_tls_dir(tmp_path):
     peer = 'mode = "peer"\nconnect = ["tcp/10.0.0.2:7447"]\nlisten = ["tcp/10.0.0.3:7447"]'
     text = VEHICLE.replace('connect = ["tcp/10.0.0.1:7447"]', peer)
     with pytest.raises(DeployError) as ei:
@@ -192,7 +193,7 @@ def test_an_agent_is_always_a_zenoh_client_and_tls_endpoints_are_refused(tmp_pat
     assert ei.value.problems == [
         "zenoh.mode = 'peer': etc-agent is always a zenoh client of the gate's router (use client)"
     ]
-    with pytest.raises(DeployError, match=r"zenoh.connect\[0\]: 'tls/10.0.0.1:7447': zenoh TLS"):
+    with pytest.raises(DeployError, match=r"zenoh.connect\[0\]: 'tls/10.0.0.1:7447': zenoh TLS needs"):
         load_deployment(write(tmp_path, VEHICLE.replace("tcp/10.0.0.1", "tls/10.0.0.1")))
     gate_peer = GROUND.replace("[zenoh]", '[zenoh]\nmode = "peer"')  # no agent: the mode is not used
     assert load_deployment(write(tmp_path, gate_peer)).gate is not None
@@ -355,3 +356,24 @@ def test_the_dry_run_plan_gives_the_ready_point_and_the_trajectory_start():
     plan = dry_run_plan(SC, 3, frame, tm.pos_ned)
     assert plan["transit_m"] == pytest.approx(core.runup.ready_point[2], abs=0.01)  # straight below
     assert plan["ready_point_ned"][2] == pytest.approx(-core.runup.ready_point[2], abs=1e-3)
+
+
+def test_a_tls_dir_gives_each_role_its_own_certificate_and_tls_endpoints_only(tmp_path):
+    issue_fleet_certificates(tmp_path / "tls", load_scenario(PAPER).ids, ("10.0.0.1",))
+    sec = '[security]\ntls_dir = "tls"\nmavlink_signing_key_file = "s.key"\nsetup_signing = true\n'
+    write_key_file(tmp_path / "s.key")
+    both = VEHICLE.replace("[agent]", sec + "[agent]") + GROUND.split("\n[gate]", 1)[1].join(["[gate]", ""])
+    both = both.replace("tcp/", "tls/").replace("[zenoh]", '[zenoh]\nlisten = ["tls/10.0.0.1:7447"]', 1)
+    d = load_deployment(write(tmp_path, both))
+    args = build_parser().parse_args(to_agent_argv(d))
+    t = tmp_path / "tls"
+    assert (args.tls_ca, args.tls_cert, args.tls_key) == (t / "ca.pem", t / "agent-3.pem", t / "agent-3.key")
+    assert args.setup_signing
+    g = gate_args(to_gate_argv(d))
+    assert g.tls_cert == tmp_path / "tls" / "gate.pem" and g.listen == ["tls/10.0.0.1:7447"]
+    assert operator_settings(d).tls.certificate == str(tmp_path / "tls" / "monitor.pem")
+    with pytest.raises(DeployError, match=r"with security.tls_dir every endpoint is tls/"):
+        load_deployment(write(tmp_path, both.replace('connect = ["tls/', 'connect = ["tcp/')))
+    (tmp_path / "tls" / "agent-3.key").unlink()  # each host needs its own files, and the CA
+    with pytest.raises(DeployError, match=r"security.tls_dir: private key .*agent-3.key"):
+        load_deployment(write(tmp_path, both))

@@ -1,0 +1,39 @@
+"""``etc-fleet run --secure``: the paper's mission on mutual TLS with access control and signed MAVLink
+flies as it does without (events and arrivals within the run-to-run scatter of the process fleet against
+the in-process one, as tests/integration/test_fleet.py allows), and leaves its credentials private."""
+
+from __future__ import annotations
+
+import json
+import stat
+
+import pytest
+
+from etc_agent.fleet.supervisor import FleetOptions, run_fleet
+from etc_agent.lab.faults import gone
+from tests.paths import PAPER
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.mark.timeout(240)
+def test_the_paper_mission_flies_the_same_under_secure(tmp_path):
+    out = tmp_path / "secure"
+    quiet = {"figures": False, "progress": False}
+    _, s = run_fleet(FleetOptions(PAPER, speedup=2.0, out=out, secure=True, **quiet))
+    _, ref = run_fleet(FleetOptions(PAPER, inprocess=True, out=tmp_path / "ip", **quiet))
+    assert s["failures"] == [], s["failures"]
+    assert s["acl_refused"] == {} and s["rejected_packets"] == 0  # every process kept to its own keys
+    assert sum(s["events"]) == pytest.approx(sum(ref["events"]), abs=12), (s["events"], ref["events"])
+    for a, b in zip(s["arrival_s"], ref["arrival_s"], strict=True):
+        assert a == pytest.approx(b, abs=0.08)
+    info = json.loads((out / "run.json").read_text())
+    assert info["secure"] and info["zenoh_endpoint"].startswith("tls/127.0.0.1:")
+    assert info["mavlink_signing"] == [1, 2, 3, 4, 5]
+    assert all(gone(pid) for pid in info["pids"].values())
+    keys = [*(out / "tls").glob("*.key"), *(out / "mavlink").glob("*.key")]
+    assert len(keys) == 7 + 5  # gate, monitor, five agents; five vehicles
+    assert all(stat.S_IMODE(k.stat().st_mode) == 0o600 for k in keys)
+    for vid in range(1, 6):
+        status = json.loads((out / f"vehicle_{vid}_status.json").read_text())["counters"]
+        assert status.get("signature_rejected", 0) == 0 and status["rx"] > 1000  # its agent signed all
