@@ -10,7 +10,10 @@ environment variables; a vehicle kind without its autopilot is left out, with th
 each run's summary.json: events per vehicle, deliveries (and against the 100 Hz baseline's on the same
 digraph, counted in process), arrival spread, mean arrival - t_f, max path-following error after 5 s,
 min separation, the largest commanded horizontal acceleration, clipped setpoints and the vehicles'
-lowest clock ratio.  The run folders are kept under bench/out/autopilots/.  A command that prints
+lowest clock ratio.  The arrival spread is split in two: ``gamma``, the spread of ``gamma_i - t`` one
+mission second before t_f (the coordination's share: vehicles on ``p_d(gamma_i)`` would arrive that far
+apart), and ``airframe``, the spread of what each vehicle's tracking adds to it.  The run folders are
+kept under bench/out/autopilots/.  A command that prints
 figures, not a test.
 """
 
@@ -37,6 +40,8 @@ HEADERS = (
     "deliveries",
     "/ 100 Hz",
     "spread ms",
+    "gamma ms",
+    "airframe ms",
     "mean arr - t_f ms",
     "max e_PF m",
     "min sep m",
@@ -52,6 +57,13 @@ def baseline_deliveries() -> int:
     return int(run_inprocess(sc, prescribed_vehicles(sc), "periodic:100").gate.counters["delivered"])
 
 
+def _spread(xs: list | None) -> float | None:
+    """max - min of a per-vehicle figure (None unless every vehicle has it)."""
+    if not xs or any(x is None for x in xs):
+        return None
+    return max(xs) - min(xs)
+
+
 def row(kind: str, k: float, ff: str, s: dict, baseline: int) -> list:
     ms = lambda x: None if x is None else 1000.0 * x  # noqa: E731
     ratios = [r for r in s.get("vehicle_clock_ratio_min") or [] if r is not None]
@@ -63,6 +75,8 @@ def row(kind: str, k: float, ff: str, s: dict, baseline: int) -> list:
         s.get("deliveries"),
         None if s.get("deliveries") is None else f"{100.0 * s['deliveries'] / baseline:.2f}%",
         ms(s.get("arrival_spread_s")),
+        ms(_spread(s.get("gamma_ahead_before_tf_s"))),
+        ms(s.get("arrival_spread_airframe_s")),
         ms(s.get("mean_arrival_minus_tf_s")),
         s.get("max_path_error_m_after_5s"),
         s.get("min_separation_m"),

@@ -95,6 +95,23 @@ class SummaryFigures:
         "s",
         check=_opt_real,
     )
+    gamma_ahead_before_tf_s: list[float | None] = rec_field(
+        "gamma_ahead_before_tf_s",
+        "per vehicle: gamma_i - t one mission second before t_f, how far its virtual time runs ahead of"
+        " the clock (a vehicle on p_d(gamma_i) arrives that much early; null: no tick then)",
+        "s",
+        check=list_of(_opt_real),
+        default_factory=list,
+    )
+    arrival_spread_airframe_s: float | None = rec_field(
+        "arrival_spread_airframe_s",
+        "max - min of arrival_i - t_f + gamma_ahead_before_tf_s[i]: the arrival spread without the"
+        " coordination's share (the spread of gamma_ahead_before_tf_s), what the vehicles' tracking adds"
+        " (null unless every vehicle arrived)",
+        "s",
+        check=_opt_real,
+        default=None,
+    )
     events: list[int] = rec_field(
         "events",
         "per vehicle: its sample records (events or periodic samples)",
@@ -320,6 +337,12 @@ def summarize(
     return to_json(summary_figures(traces, t_f, final_points, final_normals, gate_counts, gamma_dot_d))
 
 
+def _gamma_ahead(tr: Trace, t: float) -> float | None:
+    """``gamma - t`` at the last tick at or before mission time ``t`` (None: no tick up to then)."""
+    k = int(np.searchsorted(tr.t, t, side="right")) - 1
+    return None if k < 0 else float(tr.gamma[k] - tr.t[k])
+
+
 def summary_figures(
     traces: list[Trace],
     t_f: float,
@@ -358,12 +381,16 @@ def summary_figures(
             min_sep = min(min_sep, float(np.min(np.linalg.norm(pos[a] - pos[b], axis=0))))
     epf_grid = np.array([np.interp(grid, tr.t, np.linalg.norm(np.array(tr.e_pf), axis=1)) for tr in traces])
     arrived = [a for a in arrivals if a is not None]
+    ahead = [_gamma_ahead(tr, t_f - 1.0) for tr in traces]
+    own = [a - t_f + g for a, g in zip(arrivals, ahead, strict=True) if a is not None and g is not None]
     acc = [np.array(tr.acc_cmd).reshape(-1, 3) for tr in traces]
     return SummaryFigures(
         t_f=t_f,
         arrival_s=arrivals,
         arrival_spread_s=(max(arrived) - min(arrived)) if len(arrived) == len(arrivals) else None,
         mean_arrival_minus_tf_s=(float(np.mean(arrived)) - t_f) if arrived else None,
+        gamma_ahead_before_tf_s=ahead,
+        arrival_spread_airframe_s=(max(own) - min(own)) if len(own) == len(traces) else None,
         events=[len(tr.sample_times) for tr in traces],
         transmissions=int(sum(tr.transmissions for tr in traces)),
         deliveries=int(gate_counts.get("delivered", 0)),
