@@ -24,14 +24,16 @@ Figures (errors against the continuous reference at the position's own ``time_bo
   step), the rate at which the position controller makes up a position error while the velocity is
   followed (the coordination moves the commanded position off the commanded velocity's integral).
 
-    .venv/bin/python bench/guided_response.py [--targets bundled bundled-psc arducopter] [--url NAME=URL ...]
-        [--speedup 5] [--arducopter-bin PATH] [--save DIR]
+    .venv/bin/python bench/guided_response.py [--targets bundled bundled-ideal arducopter]
+        [--url NAME=URL ...] [--speedup 5] [--arducopter-bin PATH] [--save DIR]
 
-``bundled`` starts ``sitl-vehicle --personality ardupilot --speedup K --port 0``; ``arducopter`` starts
-ArduPilot's own ArduCopter SITL (``--arducopter-bin``, default /work/shared/autopilots/arducopter/arducopter,
-with ``copter.parm`` beside it) in a temporary folder on a free instance; ``--url NAME=URL`` flies a
-vehicle that is already running (for instance ``tcp:127.0.0.1:5760``).  Every process the bench starts is
-ended by its pid.  ``--save DIR`` writes each trace as ``DIR/NAME.json``.
+``bundled`` starts ``sitl-vehicle --personality ardupilot --speedup K --port 0`` (its default flight
+model, ``--controller arducopter``), ``bundled-ideal`` the same with ``--controller ideal``;
+``arducopter`` starts ArduPilot's own ArduCopter SITL (``--arducopter-bin``, default the
+``ETC_ARDUCOPTER`` environment variable, with ``copter.parm`` beside it) in a temporary folder on a
+free instance; ``--url NAME=URL`` flies a vehicle that is already running (for instance
+``tcp:127.0.0.1:5760``).  Every process the bench starts is ended by its pid.  ``--save DIR`` writes
+each trace as ``DIR/NAME.json``.
 """
 
 from __future__ import annotations
@@ -71,7 +73,6 @@ GAP_M = 2.0  # run 3: the step ahead in the commanded position
 GAP_AFTER_S = 8.0  # run 3: cruise after the step
 STOPPED_SPEED = 0.5  # m/s
 SETPOINT_HZ = 50.0
-ARDUCOPTER_BIN = Path("/work/shared/autopilots/arducopter/arducopter")
 HOME = (47.397742, 8.545594, 488.0)
 TYPE_MASK_PVA = M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE  # position, velocity, acceleration and yaw
 
@@ -259,8 +260,8 @@ def fly(name: str, url: str, speedup: float) -> Trace:
 
 
 @contextlib.contextmanager
-def bundled(speedup: float, position_control: str = "cascade") -> Iterator[str]:
-    args = ("--personality", "ardupilot", "--position-control", position_control, "--speedup", f"{speedup:g}")
+def bundled(speedup: float, controller: str) -> Iterator[str]:
+    args = ("--personality", "ardupilot", "--controller", controller, "--speedup", f"{speedup:g}")
     with sitl_process(*args) as sp:
         yield f"tcp:127.0.0.1:{sp.port}"
 
@@ -303,21 +304,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--targets",
         nargs="*",
-        default=["bundled", "bundled-psc", "arducopter"],
-        choices=("bundled", "bundled-psc", "arducopter"),
+        default=["bundled", "bundled-ideal", "arducopter"],
+        choices=("bundled", "bundled-ideal", "arducopter"),
     )
     ap.add_argument("--url", action="append", default=[], metavar="NAME=URL", help="a running vehicle")
     ap.add_argument("--speedup", type=float, default=5.0)
-    ap.add_argument("--arducopter-bin", type=Path, default=ARDUCOPTER_BIN)
+    ap.add_argument("--arducopter-bin", type=Path, default=os.environ.get("ETC_ARDUCOPTER"))
     ap.add_argument("--save", type=Path, default=None, help="write each trace as DIR/NAME.json")
     args = ap.parse_args(argv)
     results: dict[str, Figures] = {}
     jobs: list[tuple[str, contextlib.AbstractContextManager[str]]] = []
     for t in args.targets:
         if t == "arducopter":
+            if args.arducopter_bin is None:
+                ap.error("the arducopter target needs --arducopter-bin or ETC_ARDUCOPTER")
             jobs.append((t, arducopter(args.arducopter_bin, args.speedup)))
         else:
-            jobs.append((t, bundled(args.speedup, "arducopter" if t == "bundled-psc" else "cascade")))
+            jobs.append((t, bundled(args.speedup, "ideal" if t == "bundled-ideal" else "arducopter")))
     for spec in args.url:
         name, _, url = spec.partition("=")
         jobs.append((name, contextlib.nullcontext(url)))

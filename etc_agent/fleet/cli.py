@@ -92,11 +92,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot", help="bundled SITL")
     r.add_argument(
-        "--position-control",
+        "--controller",
         choices=tuple(MODELS),
-        default="cascade",
-        help="the bundled vehicles' position control: cascade; arducopter: ArduCopter's GUIDED control"
-        " (ardupilot); px4: PX4's gains on PX4 SIH's airframe (px4)",
+        default=None,
+        help="the bundled vehicles' flight model: arducopter, ArduCopter's GUIDED control (the ardupilot"
+        " default); px4, PX4's gains on PX4 SIH's airframe; ideal, a tight cascade (the px4 default for now)",
     )
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
     r.add_argument("--threshold", type=positive, default=None, metavar="C1", help="override threshold c1")
@@ -187,9 +187,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"etc-fleet: {exc}", file=sys.stderr)
         return 2
     try:
-        flight_model(args.position_control, args.personality)
+        flight_model(args.controller, args.personality)
     except ValueError as exc:
-        ap.error(f"--position-control: {exc}")
+        ap.error(f"--controller: {exc}")
     if args.regulation is not None and not args.regulation >= 0:
         ap.error(f"--regulation {args.regulation}: must be >= 0")
     if not args.margin >= 0:
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
         vehicle_urls=urls,
         origin=args.origin,
         personality=args.personality,
-        position_control=args.position_control,
+        controller=args.controller,
         margin=args.margin,
         ekf_delay=args.ekf_delay,
         regulation=args.regulation,

@@ -219,15 +219,15 @@ def sitl_vehicles(
     scenario: Scenario,
     agents: dict[int, AgentCore],
     t0: float,
-    position_control: str = "cascade",
+    controller: str | None = None,
     personality: str = "ardupilot",
 ) -> dict[int, VehicleModel]:
     """SITL vehicle cores hovering at each agent's ready point at mission time ``t0``, with the
     scenario's wind; home (local origin) on the ground below the vehicle's initial position.  The
-    vehicles are ``sitl-vehicle --personality P --position-control M``'s (``flight_models``), and each
+    vehicles are ``sitl-vehicle --personality P --controller M``'s (``flight_models``), and each
     agent is fitted to its vehicle's parameters as an ``etc-agent`` is at connect
     (``AgentCore.fit_autopilot``: limits, simulated drag, lead)."""
-    model = flight_model(position_control, personality)
+    model = flight_model(controller, personality)
     names = param_names(personality) + drag_param_names(personality)
     out: dict[int, VehicleModel] = {}
     for vid, a in agents.items():

@@ -105,7 +105,7 @@ class FleetOptions:
     vehicle_urls: list[str] | None = None  # external vehicles (None: start the bundled SITL)
     origin: tuple[float, float, float] | None = None
     personality: str = "ardupilot"
-    position_control: str = "cascade"  # the bundled vehicles': cascade | arducopter | px4 (sitl-vehicle)
+    controller: str | None = None  # the bundled vehicles' flight model (sitl-vehicle --controller)
     margin: float = 2.0
     ekf_delay: float = 2.0
     ready_timeout: float = 600.0  # mission s for every agent to be ready (shared homes take off in turn)
@@ -135,7 +135,7 @@ class FleetOptions:
             raise ValueError(
                 f"vehicles {self.vehicles} starts its own autopilots: no vehicle_urls, no inprocess"
             )
-        flight_model(self.position_control, self.personality)  # a ValueError naming the mismatch
+        flight_model(self.controller, self.personality)  # a ValueError naming the mismatch
 
 
 def scenario_with_overrides(path: Path, opts: FleetOptions) -> tuple[dict, Scenario]:
@@ -296,8 +296,8 @@ class Fleet:
                         repr(o.speedup),
                         "--personality",
                         o.personality,
-                        "--position-control",
-                        o.position_control,
+                        "--controller",
+                        flight_model(o.controller, o.personality).name,
                         "--ekf-delay",
                         repr(o.ekf_delay),
                         "--tlog",
@@ -627,7 +627,7 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
     try:
         run = run_inprocess(
             sc,
-            sitl_vehicles(sc, agents, t0, opts.position_control, opts.personality),
+            sitl_vehicles(sc, agents, t0, opts.controller, opts.personality),
             opts.comm,
             t_start=t0,
             agents=agents,

@@ -180,12 +180,13 @@ class LinkCut:
     t_cut: float  # mission time of the cut
     agent_cpu: float  # the agent's CPU share (of one core) while the link was down
     proxy_connections: int
-    speeds_held: list[float]  # the vehicle's speed (its own tlog) from 8 mission s after the cut
+    speeds_held: list[float]  # the vehicle's speed (its own tlog) over the last 2 mission s of the cut
 
 
-def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 5.0) -> LinkCut:
+def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 8.0) -> LinkCut:
     """One vehicle flown through a TCP proxy that is cut at mission t = 3 s for ``cut_wall_s`` wall s
-    (10 mission s at speedup 2: GUID_TIMEOUT, 3 s, then braking to the held point) and restored."""
+    (16 mission s at speedup 2: GUID_TIMEOUT, 3 s, then, as ArduCopter SITL does, braking past the held
+    point, the propagated reference, and flying back to it, at rest some 8-11 s later) and restored."""
     from pymavlink import mavutil
 
     sc = line_scenario(tmp / "solo.toml", 1, t_f=20.0)
@@ -207,7 +208,7 @@ def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 5.0) -> LinkCut:
     log = mavutil.mavlink_connection(str(tlog))
     speeds = []
     while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        if wall_cut + 4.0 < m._timestamp < wall_restore:  # > 8 mission s after the cut
+        if wall_restore - 1.0 < m._timestamp < wall_restore:  # 14-16 mission s after the cut
             speeds.append(float(np.linalg.norm([m.vx, m.vy, m.vz])))
     return LinkCut(
         proc.returncode, text.decode(errors="replace"), out, 20.0, t_cut, cpu, proxy.connections, speeds

@@ -1,17 +1,19 @@
-"""The vehicles the bundled SITL can fly (``sitl-vehicle --position-control``): an airframe, the position
+"""The vehicles the bundled SITL can fly (``sitl-vehicle --controller``): an airframe, the position
 control that flies it, and what of both the autopilot's parameters set.
 
-* ``cascade`` (the default): the Iris (``airframe.IRIS``) under the cascade of ``controller.py`` with its
-  own gains and the airframe's drag model fed forward: it tracks a setpoint within centimetres.  Either
-  personality.
+* ``ideal``: the Iris (``airframe.IRIS``) under the cascade of ``controller.py`` with its
+  own gains and the airframe's drag model fed forward: it tracks a setpoint within centimetres, as no
+  real autopilot does (for coordination-only studies).  Either personality.
 * ``arducopter``: ArduCopter's GUIDED position control (``guided_psc.py``, PSC_* / WPNAV_* / ANGLE_MAX)
   on the drag of ArduPilot's own SITL quadrotor (``airframe.ARDUCOPTER_SITL_QUAD``); the ArduCopter
-  personality.  Fitted against ArduCopter SITL (``bench/guided_response.py``).
+  personality, and its default.  Fitted against ArduCopter SITL (``bench/guided_response.py``).
 * ``px4``: PX4's multicopter position control as the cascade under PX4's gains and without a drag model
   (``params.px4_gains``: MPC_XY_P, MPC_XY_VEL_P_ACC / I_ACC, MPC_Z_*), on PX4 SIH's quadrotor
   (``airframe.PX4_SIH_QUAD``: 1 kg, 1 N/(m/s) of linear drag), whose SIH_MASS and SIH_KDV the vehicle
   then reports as PX4 SIH does (so an agent feeds that drag forward as it does on PX4 SIH); the PX4
-  personality.
+  personality.  Not its default yet: with that drag fed forward it tracks far better than PX4 SIH does
+  (the paper mission's path error 0.31 m against 0.86 m), so its fleet arrives 0.24 s early where PX4
+  SIH's arrives within 0.1 s; the PX4 personality flies ``ideal`` until the model is fitted.
 
 :func:`build_vehicle` makes the vehicle core from a model and a parameter table, :func:`apply_params`
 applies a PARAM_SET to a running one; the process (``sitl_vehicle.process.cli``) and the in-process fleet
@@ -54,14 +56,21 @@ class FlightModel:
 
 
 MODELS: dict[str, FlightModel] = {
-    "cascade": FlightModel("cascade", IRIS),
+    "ideal": FlightModel("ideal", IRIS),
     "arducopter": FlightModel("arducopter", ARDUCOPTER_SITL_QUAD, "ardupilot", psc=True),
     "px4": FlightModel("px4", PX4_SIH_QUAD, "px4", px4_gains=True),
 }
 
 
-def flight_model(name: str, personality: str) -> FlightModel:
-    """The model ``name`` for a vehicle of ``personality``; a ValueError naming the mismatch otherwise."""
+#: Each personality's model when none is named: the faithful one where it is fitted (module doc).
+DEFAULT_MODELS = {"ardupilot": "arducopter", "px4": "ideal"}
+
+
+def flight_model(name: str | None, personality: str) -> FlightModel:
+    """The model ``name`` (None: the personality's default, ``DEFAULT_MODELS``) for a vehicle of
+    ``personality``; a ValueError naming the mismatch otherwise."""
+    if name is None:
+        name = DEFAULT_MODELS.get(personality, "ideal")
     model = MODELS.get(name)
     if model is None:
         raise ValueError(f"position control {name!r}: expected one of {', '.join(MODELS)}")

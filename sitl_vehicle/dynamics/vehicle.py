@@ -71,7 +71,7 @@ class Vehicle:
 
     Position control: the PX4-like cascade of ``controller.py`` by default; with ``psc`` ArduCopter's
     GUIDED position control (``guided_psc.py``) with those parameters instead (``sitl-vehicle
-    --position-control arducopter``)."""
+    --controller arducopter``)."""
 
     def __init__(
         self,

@@ -53,11 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--instance", "-I", type=int, default=0, help="instance I: TCP port 5760+10*I, sysid I+1")
     p.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
     p.add_argument(
-        "--position-control",
+        "--controller",
         choices=tuple(MODELS),
-        default="cascade",
-        help="cascade (default); arducopter: ArduCopter's GUIDED control (PSC_*, WPNAV_*; ardupilot); px4:"
-        " PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*; px4)",
+        default=None,
+        help="the flight model: arducopter, ArduCopter's GUIDED control (PSC_*, WPNAV_*; the ardupilot"
+        " default); px4, PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*); ideal, a tight cascade (the px4"
+        " default for now)",
     )
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
     p.add_argument("--udp", type=int, default=None, metavar="PORT", help="also send to udp 127.0.0.1:PORT")
@@ -136,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--ekf-delay must be >= 0, got {args.ekf_delay}")
         port = args.port if args.port is not None else 5760 + 10 * args.instance
         personality = Personality(args.personality)
-        model = flight_model(args.position_control, personality.name)
+        model = flight_model(args.controller, personality.name)
         params = param_table(model, personality.name, sysid)
         vehicle = build_vehicle(model, params, wind)
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))

@@ -20,22 +20,23 @@ from sitl_vehicle.dynamics.vehicle import Setpoint
 
 
 def test_each_model_names_the_personality_it_needs():
-    assert flight_model("cascade", "px4").name == "cascade" and flight_model("cascade", "ardupilot")
+    assert flight_model("ideal", "px4").name == "ideal" and flight_model("ideal", "ardupilot")
+    assert flight_model(None, "ardupilot").name == "arducopter" and flight_model(None, "px4").name == "ideal"
     with pytest.raises(ValueError, match="needs the ardupilot personality"):
         flight_model("arducopter", "px4")
     with pytest.raises(ValueError, match="needs the px4 personality"):
         flight_model("px4", "ardupilot")
-    with pytest.raises(ValueError, match="expected one of cascade, arducopter, px4"):
+    with pytest.raises(ValueError, match="expected one of ideal, arducopter, px4"):
         flight_model("betaflight", "px4")
-    assert set(MODELS) == {"cascade", "arducopter", "px4"}
+    assert set(MODELS) == {"ideal", "arducopter", "px4"}
 
 
-def test_the_px4_model_reports_its_airframe_read_only_and_flies_pxs_gains():
+def test_the_px4_model_reports_its_airframe_read_only_and_flies_px4_gains():
     model = flight_model("px4", "px4")
     params = param_table(model, "px4", 3)
     assert params.get("SIH_MASS") == 1.0 and params.get("SIH_KDV") == 1.0
     assert not params.set("SIH_KDV", 2.0) and params.get("SIH_KDV") == 1.0  # refused, not taken silently
-    assert not param_table(flight_model("cascade", "px4"), "px4", 3).has("SIH_KDV")
+    assert not param_table(flight_model("ideal", "px4"), "px4", 3).has("SIH_KDV")
     vehicle = build_vehicle(model, params)
     g = vehicle.controller.gains
     assert (g.pos_p_xy, g.vel_p_xy, g.vel_i_xy, g.drag_ff) == (0.95, 1.8, 0.4, 0.0)
@@ -65,7 +66,7 @@ def _cruise_pitch_deg(model_name: str, personality: str, acc_ff: float) -> float
     return -math.degrees(pitch)
 
 
-def test_the_px4_model_leans_into_pxsih_drag_and_the_cascade_does_not():
+def test_the_px4_model_leans_into_px4_sih_drag_and_the_ideal_one_does_not():
     # 1 N/(m/s) on 1 kg: 7 m/s^2 at 7 m/s, atan(7 / g) = 35.5 deg; the Iris needs 2.15 m/s^2, about 12 deg
     assert _cruise_pitch_deg("px4", "px4", 7.0) == pytest.approx(35.5, abs=1.5)
-    assert _cruise_pitch_deg("cascade", "px4", 0.0) < 16.0
+    assert _cruise_pitch_deg("ideal", "px4", 0.0) < 16.0
