@@ -197,7 +197,6 @@ def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 8.0) -> LinkCut:
         with launcher(out, sc, *extra) as proc:
             t_cut = wait_mission_t(out, 3.0)
             agent = pids(out)["agent_1"]
-            wall_cut = time.time()
             cpu0 = cpu_seconds(agent)
             proxy.cut()
             time.sleep(cut_wall_s)
