@@ -2,6 +2,7 @@
 
 * :func:`positive`, :func:`nonneg`: a finite number > 0, >= 0.
 * :class:`Triple`: three finite comma-separated numbers (``LAT,LON,ALT``, ``E,N,U``, ...).
+* :class:`Triples`: one or more of them separated by '/' (a route: ``0,0,20/-40,60,30/0,120,25``).
 * :class:`CliParser`: an :class:`argparse.ArgumentParser` whose every :class:`Triple` option takes a value
   that starts with '-' with or without ``=``: ``--origin -35.363261,149.165230,584`` and
   ``--origin=-35.363261,149.165230,584`` both parse.  A plain ArgumentParser takes a token starting with
@@ -62,6 +63,23 @@ class Triple:
 
     def __repr__(self) -> str:
         return f"Triple({self.label!r})"
+
+
+class Triples(Triple):
+    """An argparse type: one or more :class:`Triple` values separated by '/', e.g. ``0,0,20/-40,60,30``;
+    a tuple of triples.  A :class:`Triple` itself, so that :class:`CliParser` lets its value start with
+    '-'."""
+
+    def __call__(self, text: str) -> tuple[tuple[float, float, float], ...]:  # type: ignore[override]
+        try:
+            return tuple(super(Triples, self).__call__(part) for part in text.split("/"))
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r}: expected {self.label}/{self.label}/... (three numbers each, '/' between points)"
+            ) from None
+
+    def __repr__(self) -> str:
+        return f"Triples({self.label!r})"
 
 
 def attach_dash_values(

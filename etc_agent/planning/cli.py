@@ -3,15 +3,19 @@
     etc-plan paper --out scenarios/paper_5uav.toml        # the paper's Section V mission
     etc-plan generate --n 20 --out scenarios/gen_20uav.toml
     etc-plan verify scenarios/paper_5uav.toml              # certified figures of an existing file
+    etc-plan mission --plan v1.plan --plan v2.plan --out scenarios/mine.toml   # a mission of your own
 
 ``--base FILE`` keeps the other sections (network, wind, vehicles' mavlink, ...) of an existing scenario.
-Exit status: 0 on success, 1 when planning, verification or a file fails, 2 on bad arguments.
+Exit status: 0 on success, 1 when planning, verification or a file fails (a mission that cannot be
+flown: the reasons on stderr, nothing written), 2 on bad arguments or a mission file it does not fly.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import shlex
 import sys
 import tomllib
 from pathlib import Path
@@ -20,7 +24,17 @@ import numpy as np
 
 from etc_agent.planning.bezier import Bezier
 from etc_agent.planning.lattice import generate, generated_document
+from etc_agent.planning.mission import (
+    Infeasible,
+    MissionRequest,
+    Route,
+    assumption3_problem,
+    mission_document,
+    plan_mission,
+)
+from etc_agent.planning.mission_files import MissionFileError, enu_route, parse_plan, parse_wpl
 from etc_agent.planning.optimiser import PlanningError, plan
+from etc_agent.planning.paper_mission import ORIGIN as PAPER_ORIGIN
 from etc_agent.planning.paper_mission import (
     PAPER_MARGIN,
     PAPER_RADIUS_X,
@@ -32,6 +46,8 @@ from etc_agent.planning.paper_mission import (
 )
 from etc_agent.planning.scenario_doc import dump_scenario, with_trajectories
 from etc_agent.planning.verify import MAX_CLIMB, MAX_DESCENT, verify
+from network.cli_args import CliParser, Triple, Triples
+from network.geo import geodetic_to_enu
 from network.scenario import ScenarioError, load_scenario, parse_scenario
 
 PAPER_HEADER = """\
@@ -227,8 +243,151 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     return 0 if v.ok else 1
 
 
+class _Velocity(Triple):
+    """``rest``, ``cruise`` or an ``E,N,U`` velocity (m/s); a :class:`Triple` so that a velocity may
+    start with '-'."""
+
+    def __call__(self, text: str):  # type: ignore[override]
+        if text in ("rest", "cruise"):
+            return text
+        try:
+            return super().__call__(text)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected rest, cruise or E,N,U (m/s)") from None
+
+
+class _Source(argparse.Action):
+    """Appends ``(kind, value)`` to ``sources``: the vehicles in the order the command line names them."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        namespace.sources = [*(namespace.sources or []), (self.dest, values)]
+
+
+def _read(path: str) -> str:
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(
+            path, [f"cannot read the file: {getattr(exc, 'strerror', None) or exc}"]
+        ) from exc
+
+
+def _routes(args: argparse.Namespace) -> tuple[tuple[Route, ...], tuple[float, float, float]]:
+    """The vehicles' routes in source order and the scenario origin: ``--origin``, else the home of the
+    first mission file, else (ENU routes only) the paper's origin."""
+    files = {"plan": parse_plan, "waypoints": parse_wpl}
+    missions = {i: files[k](_read(v), v) for i, (k, v) in enumerate(args.sources) if k in files}
+    origin = args.origin
+    if origin is None and missions:
+        origin = missions[min(missions)].home
+    if origin is None:
+        if any(k == "vehicle_geo" for k, _ in args.sources):
+            raise MissionFileError("--vehicle-geo", ["needs --origin LAT,LON,ALT (or a mission file's home)"])
+        origin = tuple(PAPER_ORIGIN)
+    routes, problems = [], []
+    for i, (kind, value) in enumerate(args.sources):
+        try:
+            if kind == "vehicle":
+                routes.append(Route(np.array(value, dtype=float), "--vehicle"))
+            elif kind == "vehicle_geo":
+                pts = [geodetic_to_enu(lat, lon, alt, origin) for lat, lon, alt in value]
+                routes.append(Route(np.array(pts), "--vehicle-geo"))
+            else:
+                routes.append(Route(enu_route(missions[i], origin, value), value))
+        except MissionFileError as exc:
+            problems.append(str(exc))
+        except ValueError as exc:
+            problems.append(f"vehicle {i + 1} ({kind.replace('_', '-')}): {exc}")
+    if problems:
+        raise MissionFileError("", problems)
+    return tuple(routes), (float(origin[0]), float(origin[1]), float(origin[2]))
+
+
+def _topology(args: argparse.Namespace, doc: dict) -> dict:
+    """The document with the topology asked for: ``--digraphs`` (JSON) in ``--slot-s`` slots, else the
+    base's or the chosen ring."""
+    if args.digraphs is None:
+        return doc
+    try:
+        digraphs = json.loads(args.digraphs)
+    except json.JSONDecodeError as exc:
+        raise MissionFileError("--digraphs", [f"not JSON: {exc}"]) from None
+    return {**doc, "topology": {"kind": "periodic", "slot_s": args.slot_s, "digraphs": digraphs}}
+
+
+def _cmd_mission(args: argparse.Namespace) -> int:
+    if not args.sources:
+        raise SystemExit(
+            "etc-plan mission: name the vehicles (--vehicle, --vehicle-geo, --plan, --waypoints)"
+        )
+    try:
+        routes, origin = _routes(args)
+    except MissionFileError as exc:
+        print(f"etc-plan: {exc}", file=sys.stderr)
+        return 2
+    req = MissionRequest(
+        routes,
+        args.t_f,
+        args.start_velocity,
+        args.end_velocity,
+        args.cruise_speed,
+        args.min_separation,
+        args.max_speed,
+        args.max_accel,
+        args.max_climb,
+        args.max_descent,
+    )
+    try:
+        mp = plan_mission(req)
+    except Infeasible as exc:
+        print("etc-plan: the mission cannot be flown as asked:", file=sys.stderr)
+        for r in exc.reasons:
+            print(f"  - {r}", file=sys.stderr)
+        return 1
+    name = args.name or Path(args.out).stem
+    fresh = mission_document(req.n, mp.t_f, origin, name)
+    try:
+        doc = with_trajectories(_topology(args, _merge(_load_base(args.base), fresh)), mp.plan.curves)
+        sc = parse_scenario(doc, args.out)
+    except (MissionFileError, ScenarioError) as exc:
+        print(f"etc-plan: {exc}", file=sys.stderr)
+        return 2
+    problem = assumption3_problem(sc.schedule, sc.coordination)
+    if problem is not None:
+        print(f"etc-plan: {problem} (etc-topology shows the schedule)", file=sys.stderr)
+        return 2
+    _write(args.out, dump_scenario(doc, _mission_header(args, req, mp, origin)))
+    print(_mission_summary(req, mp))
+    print(f"planning time {mp.solve_time_s:.2f} s")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _mission_summary(req: MissionRequest, mp) -> str:
+    """The certified figures, how t_f was chosen and how close the waypoints are passed."""
+    how = "given" if req.t_f is not None else f"the shortest certified; the limits need >= {mp.t_lb:.2f} s"
+    lines = [mp.plan.verification.summary(), f"t_f = {mp.t_f:g} s ({how}), {len(mp.tries)} plan(s) tried"]
+    if any(len(r.waypoints) for r in req.routes):
+        lines.append(f"waypoints passed within {mp.waypoint_error_m * 1000:.2f} mm")
+    return "\n".join(lines)
+
+
+def _mission_header(args: argparse.Namespace, req: MissionRequest, mp, origin) -> str:
+    lines = [
+        f"Generated by `etc-plan {shlex.join(args.argv)}`: do not edit by hand, regenerate.",
+        f"{req.n} vehicles, origin {origin[0]:.7f}, {origin[1]:.7f}, {origin[2]:.1f} m AMSL; routes (ENU m):",
+    ]
+    for i, (r, ts) in enumerate(zip(req.routes, mp.passages, strict=True), start=1):
+        pts = " -> ".join("(" + ", ".join(f"{x:.1f}" for x in p) + ")" for p in r.points)
+        at = f"; waypoints at t = {', '.join(f'{t:.2f}' for t in ts)} s" if ts else ""
+        lines.append(f"  vehicle {i} ({r.source}): {pts}{at}")
+    lines.append(f"Boundary velocities: start {args.start_velocity}, end {args.end_velocity}.")
+    lines.append(_mission_summary(req, mp))
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="etc-plan", description=__doc__.split("\n\n")[0])
+    p = CliParser(prog="etc-plan", description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
 
     def limits(sp: argparse.ArgumentParser) -> None:
@@ -270,11 +429,64 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--min-separation", type=_positive(float), default=10.0, help="m (default 10)")
     limits(vp)
     vp.set_defaults(func=_cmd_verify)
+
+    mp = sub.add_parser("mission", help="a mission of your own: routes, or QGroundControl / WPL files")
+    src = "one vehicle; repeat for each, the vehicles numbered in the order given"
+    route = Triples("E,N,U")
+    mp.add_argument("--vehicle", action=_Source, type=route, metavar="E,N,U/...", help=f"ENU m route: {src}")
+    mp.add_argument(
+        "--vehicle-geo",
+        action=_Source,
+        type=Triples("LAT,LON,ALT"),
+        metavar="LAT,LON,ALT/...",
+        help=f"route in deg, deg, m AMSL: {src}",
+    )
+    mp.add_argument("--plan", action=_Source, metavar="FILE", help=f"QGroundControl .plan: {src}")
+    mp.add_argument("--waypoints", action=_Source, metavar="FILE", help=f"QGC WPL 110 file: {src}")
+    mp.add_argument(
+        "--origin",
+        type=Triple("LAT,LON,ALT"),
+        metavar="LAT,LON,ALT",
+        help="scenario origin (default: the first mission file's home)",
+    )
+    mp.add_argument("--out", required=True, help="scenario file to write")
+    mp.add_argument("--t-f", type=_positive(float), default=None, help="arrival time s (default: shortest)")
+    mp.add_argument(
+        "--start-velocity",
+        type=_Velocity("E,N,U"),
+        default="rest",
+        metavar="rest|cruise|E,N,U",
+        help="velocity at the start (default rest)",
+    )
+    mp.add_argument(
+        "--end-velocity",
+        type=_Velocity("E,N,U"),
+        default="cruise",
+        metavar="cruise|E,N,U",
+        help="velocity at the goal (default cruise)",
+    )
+    mp.add_argument(
+        "--cruise-speed", type=_positive(float), default=None, help="m/s (default: each route's length / t_f)"
+    )
+    mp.add_argument("--min-separation", type=_positive(float), default=10.0, help="m (default 10)")
+    mp.add_argument(
+        "--digraphs",
+        default=None,
+        metavar="JSON",
+        help="periodic topology, e.g. '[[[2,1]],[[3,2]],[[1,3]]]' (default: a directed ring)",
+    )
+    mp.add_argument("--slot-s", type=_positive(float), default=0.03, help="slot of --digraphs s (0.03)")
+    mp.add_argument("--name", default=None, help="mission and fleet name (default: the file's stem)")
+    mp.add_argument("--base", help="keep the other sections of this scenario file")
+    limits(mp)
+    mp.set_defaults(func=_cmd_mission, sources=[])
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     try:
         return args.func(args)
     except (PlanningError, ScenarioError, ValueError) as exc:

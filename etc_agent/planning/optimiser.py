@@ -14,24 +14,29 @@ and the others are optimised (SLSQP) to minimise the integrated squared accelera
 
 (``D_k`` maps the control points to those of the k-th derivative, :func:`accel_cost_matrix`) subject to
 
-- separation at sample times: ``|p_i(t_k) - p_j(t_k)| >= d_min + margin`` (sampled, refined below);
+- separation at sample times: ``|p_i(t_k) - p_j(t_k)| >= d_min + margin`` (sampled, refined below), for
+  the pairs whose curves come within ``PAIR_REACH (d_min + margin)`` of each other (at first the initial
+  curves, then every pair that came within ``d_min + margin`` in an attempt);
 - speed and acceleration on the hull: every control point of ``p_i'`` (rows of ``D1 P_i``) has norm
   ``<= v_max`` and every control point of ``p_i''`` (rows of ``D2 P_i``) norm ``<= a_max``
   (sufficient by the convex-hull property);
 - climb and descent on the hull: the z component of every control point of ``p_i'`` lies in
   ``[-descent_max, climb_max]`` (linear in the control points; by the convex-hull property it bounds the
   vertical speed ``v_z(t)`` for all t, conservatively; the defaults are the autopilots' caps, see
-  :mod:`etc_agent.planning.verify`).
+  :mod:`etc_agent.planning.verify`);
+- waypoints (optional): ``p_i(t_w) = w`` at given passage times ``0 < t_w < t_f``, linear equalities
+  ``B(t_w) P_i = w`` in the control points (``B`` the Bernstein row at ``t_w``).  The first solve starts
+  from the minimum of ``J`` under these equalities (a KKT solve, :func:`min_accel_curve`).
 
 The hull limits are imposed 0.1 % inside the requested ones.  The result is then verified with certified
 bounds (:func:`etc_agent.planning.verify.verify`).  When the separation check fails, the instants where it
 fails (and 0.2 s either side) join the sample set and the margin grows by half; after ``max_refinements``
-such refinements the degree is elevated by two, ``max_elevations`` times at most.
+such refinements, or at once when only a limit fails (samples cannot mend it), the degree is elevated by
+two, ``max_elevations`` times at most.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -74,6 +79,8 @@ class PlanSpec:
     max_refinements: int = 4
     max_elevations: int = 2
     decimals: int = 4
+    waypoints: tuple[tuple[tuple[float, tuple[float, float, float]], ...], ...] = ()
+    """Per vehicle (all or none), its passages ``(t_w, (x, y, z))`` in time order, ``0 < t_w < t_f``."""
 
     def __post_init__(self) -> None:
         starts = np.asarray(self.starts, dtype=float)
@@ -100,12 +107,33 @@ class PlanSpec:
             problems.append(f"degree must be >= 6 (six control points are fixed), got {self.degree}")
         if self.samples < 2:
             problems.append(f"samples must be >= 2, got {self.samples}")
+        if self.waypoints and len(self.waypoints) != n:
+            problems.append(f"waypoints must list all {n} vehicles (or none), got {len(self.waypoints)}")
+        for i, wps in enumerate(self.waypoints, start=1):
+            times = [float(t) for t, _ in wps]
+            finite = all(math.isfinite(x) for _, w in wps for x in w) and len(wps) == sum(
+                len(w) == 3 for _, w in wps
+            )
+            if not finite or not all(0.0 < t < self.t_f for t in times) or times != sorted(set(times)):
+                problems.append(
+                    f"vehicle {i}'s waypoints need increasing times inside (0, t_f) and finite (x, y, z)"
+                )
+        if self.waypoints and len(self.waypoints) == n:
+            most = max(len(w) for w in self.waypoints)
+            if self.degree - 5 < most:
+                problems.append(
+                    f"degree {self.degree} has {self.degree - 5} free points for {most} waypoints"
+                )
         if problems:
             raise ValueError("; ".join(problems))
 
     @property
     def n(self) -> int:
         return self.starts.shape[0]
+
+    def passages(self, i: int) -> tuple[tuple[float, tuple[float, float, float]], ...]:
+        """Vehicle ``i``'s (0-based) waypoint passages ``(t_w, point)``, none without waypoints."""
+        return self.waypoints[i] if self.waypoints else ()
 
 
 @dataclass(frozen=True)
@@ -155,8 +183,10 @@ def boundary_points(start, end, v0, v1, m: int, t_f: float) -> dict[int, np.ndar
     return {0: start, 1: p1, 2: 2 * p1 - start, m: end, m - 1: q1, m - 2: 2 * q1 - end}
 
 
-def min_accel_curve(start, end, v0, v1, t_f: float, m: int) -> Bezier:
-    """The unconstrained minimum of ``int |p''|^2`` with the boundary conditions (a linear solve)."""
+def min_accel_curve(start, end, v0, v1, t_f: float, m: int, passages: Sequence = ()) -> Bezier:
+    """The minimum of ``int |p''|^2`` with the boundary conditions, and through the ``passages``
+    ``(t_w, point)`` if any: a linear solve, the KKT system ``[[2 H_ff, E^T], [E, 0]]`` of the free
+    points under the equalities ``E P_free = w - B_fixed(t_w) P_fixed``."""
     fixed = boundary_points(np.asarray(start, float), np.asarray(end, float), v0, v1, m, t_f)
     free = [k for k in range(m + 1) if k not in fixed]
     h = accel_cost_matrix(m, t_f)
@@ -164,14 +194,42 @@ def min_accel_curve(start, end, v0, v1, t_f: float, m: int) -> Bezier:
     for k, v in fixed.items():
         p[k] = v
     fx = sorted(fixed)
-    p[free] = np.linalg.solve(h[np.ix_(free, free)], -h[np.ix_(free, fx)] @ p[fx])
+    rhs = -h[np.ix_(free, fx)] @ p[fx]
+    if not passages:
+        p[free] = np.linalg.solve(h[np.ix_(free, free)], rhs)
+        return Bezier(p, 0.0, t_f)
+    rows = Bezier(np.zeros((m + 1, 1)), 0.0, t_f).basis([t for t, _ in passages])
+    e = rows[:, free]
+    w = np.array([pt for _, pt in passages], dtype=float) - rows[:, fx] @ p[fx]
+    f, c = len(free), len(passages)
+    kkt = np.block([[h[np.ix_(free, free)], e.T], [e, np.zeros((c, c))]])
+    p[free] = np.linalg.solve(kkt, np.vstack([rhs, w]))[:f]
     return Bezier(p, 0.0, t_f)
 
 
-class _Problem:
-    """The SLSQP formulation for one degree and one sample set (see the module docstring)."""
+#: Pairs whose curves come within this many times ``d_min + margin`` at a sample carry separation
+#: constraints (the others are far apart throughout; verification still checks every pair).
+PAIR_REACH = 2.0
 
-    def __init__(self, spec: PlanSpec, m: int, times: np.ndarray, margin: float) -> None:
+
+def close_pairs(curves: Sequence[Bezier], times: np.ndarray, reach: float) -> set[tuple[int, int]]:
+    """The pairs ``(i, j)``, ``i < j`` (0-based), whose curves come within ``reach`` at one of ``times``."""
+    pos = np.stack([c(times) for c in curves])  # (n, K, 3)
+    n = len(curves)
+    out = set()
+    for i in range(n - 1):
+        d = np.linalg.norm(pos[i + 1 :] - pos[i], axis=2).min(axis=1)
+        out |= {(i, i + 1 + k) for k in np.nonzero(d < reach)[0]}
+    return out
+
+
+class _Problem:
+    """The SLSQP formulation for one degree, one sample set and the pairs that carry separation
+    constraints (see the module docstring)."""
+
+    def __init__(
+        self, spec: PlanSpec, m: int, times: np.ndarray, margin: float, pairs: Sequence[tuple[int, int]]
+    ) -> None:
         self.spec, self.m = spec, m
         n = spec.n
         self.fixed = [
@@ -196,13 +254,36 @@ class _Problem:
         self.d1 = d1[np.abs(d1 @ e).sum(axis=1) > 0]
         self.d2 = d2[np.abs(d2 @ e).sum(axis=1) > 0]
         self.d1e, self.d2e = self.d1 @ e, self.d2 @ e
-        self.pairs = list(itertools.combinations(range(n), 2))
+        self.pairs = sorted(pairs)
         self.sep2 = (spec.min_separation + margin) ** 2
         self.v2 = (spec.max_speed * (1 - 1e-3)) ** 2
         self.a2 = (spec.max_accel * (1 - 1e-3)) ** 2
         self.up = spec.max_climb * (1 - 1e-3)
         self.dn = spec.max_descent * (1 - 1e-3)
         self.scale = 1.0
+        self.eq_a, self.eq_c = self._passage_equalities()
+
+    def _passage_equalities(self) -> tuple[np.ndarray, np.ndarray]:
+        """``A x = c``: every waypoint passage ``B(t_w) P_i = w`` in the free variables ``x``."""
+        n, f, m = self.spec.n, self.f, self.m
+        fx = sorted(self.fixed[0])
+        rows, rhs = [], []
+        for i in range(n):
+            for t, w in self.spec.passages(i):
+                b = Bezier(np.zeros((m + 1, 1)), 0.0, self.spec.t_f).basis(t)[0]
+                for c in range(3):
+                    r = np.zeros((n, f, 3))
+                    r[i, :, c] = b[self.free]
+                    rows.append(r.ravel())
+                    rhs.append(float(w[c]) - float(b[fx] @ self.base[i, fx, c]))
+        return np.array(rows).reshape(len(rows), n * f * 3), np.array(rhs)
+
+    def constraints(self) -> list[dict]:
+        """SLSQP's constraint list: the inequalities, and the passages when there are any."""
+        out = [{"type": "ineq", "fun": self.cons, "jac": self.cons_jac}]
+        if len(self.eq_c):
+            out.append({"type": "eq", "fun": lambda x: self.eq_a @ x - self.eq_c, "jac": lambda x: self.eq_a})
+        return out
 
     def set_scale(self, x: np.ndarray) -> None:
         """Normalise the cost to about 1 at ``x`` (SLSQP is sensitive to scaling)."""
@@ -282,7 +363,9 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
     margin = spec.margin
     if initial is None:
         curves = [
-            min_accel_curve(spec.starts[i], spec.ends[i], spec.v_start[i], spec.v_end[i], spec.t_f, m)
+            min_accel_curve(
+                spec.starts[i], spec.ends[i], spec.v_start[i], spec.v_end[i], spec.t_f, m, spec.passages(i)
+            )
             for i in range(spec.n)
         ]
     else:
@@ -290,12 +373,14 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
             raise ValueError(f"{len(initial)} initial curves for {spec.n} vehicles")
         curves = [c.elevate_to(m) for c in initial]
     p0 = np.stack([c.control_points for c in curves])
+    dense = np.linspace(0.0, spec.t_f, 4 * spec.samples)
+    pairs = close_pairs(curves, dense, PAIR_REACH * (spec.min_separation + margin))
     rounds = 0
     verification = None
     for _elevation in range(spec.max_elevations + 1):
         for _refinement in range(spec.max_refinements + 1):
             rounds += 1
-            prob = _Problem(spec, m, times, margin)
+            prob = _Problem(spec, m, times, margin, pairs)
             x0 = prob.x_of(p0)
             prob.set_scale(x0)
             res = minimize(
@@ -303,7 +388,7 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
                 x0,
                 jac=prob.jac,
                 method="SLSQP",
-                constraints=[{"type": "ineq", "fun": prob.cons, "jac": prob.cons_jac}],
+                constraints=prob.constraints(),
                 options={"maxiter": 300, "ftol": 1e-9},
             )
             if not np.all(np.isfinite(res.x)):
@@ -321,10 +406,15 @@ def plan(spec: PlanSpec, initial: Sequence[Bezier] | None = None, require_verifi
             )
             if verification.ok:
                 return Plan(tuple(curves), verification, time.perf_counter() - t_start, rounds, "slsqp")
+            if not verification.failing_times:
+                break  # the separation holds: more samples and margin cannot mend a limit, a degree may
             extra = [t for t in verification.failing_times]
             extra += [min(max(t + dt, 0.0), spec.t_f) for t in extra for dt in (-0.2, 0.2)]
             times = np.unique(np.concatenate([times, extra]))
             margin *= 1.5
+            pairs |= close_pairs(
+                curves, np.unique(np.concatenate([dense, times])), spec.min_separation + margin
+            )
         p0 = np.stack([Bezier(p, 0.0, spec.t_f).elevate(2).control_points for p in p0])
         m += 2
     assert verification is not None
