@@ -18,7 +18,8 @@ The rules:
 * **Refusals** (:func:`refusals`, before any planning; each a necessary condition, so a refused mission
   has no trajectory at all, not only none from this planner):
   - separation at the ends: every trajectory is at its start at t = 0 and at its goal at ``t_f``, so two
-    starts (or two goals) closer than ``d_min`` cannot be separated;
+    starts (or two goals) closer than ``d_min`` cannot be separated; nor two waypoints passed at the same
+    instant (:func:`passage_conflicts`, checked with the passage times);
   - boundary velocities within the speed, climb and descent limits, a horizontal leg where ``cruise``
     needs a direction, a cruise speed a vehicle can reach within its route at ``a_max``;
   - time (:func:`needs`): no curve through the points in order is shorter than the polyline ``L``, and
@@ -410,8 +411,30 @@ def spec_at(req: MissionRequest, t_f: float, **overrides) -> tuple[PlanSpec, tup
     return spec, times
 
 
+def passage_conflicts(req: MissionRequest, times: Sequence[Sequence[float]]) -> list[str]:
+    """Pairs of vehicles that pass waypoints too close in space and time: vehicle i is at ``w`` at ``t``,
+    vehicle j at ``x`` at ``u``, so at ``t`` they are at most ``|w - x| + v_max |t - u|`` apart; below
+    ``d_min`` no plan with these passages separates them."""
+    out = []
+    d, v = req.min_separation, req.max_speed
+    indexed = list(zip(range(1, req.n + 1), req.routes, times, strict=True))
+    for (i, a, ta), (j, b, tb) in itertools.combinations(indexed, 2):
+        for t, w in zip(ta, a.waypoints, strict=True):
+            for u, x in zip(tb, b.waypoints, strict=True):
+                gap = float(np.linalg.norm(w - x))
+                if gap + v * abs(t - u) < d:
+                    out.append(
+                        f"vehicles {i} and {j} pass waypoints {gap:.1f} m apart at t = {t:.2f} s and "
+                        f"{u:.2f} s, below the {_fmt(d)} m separation"
+                    )
+    return out
+
+
 def _attempt(req: MissionRequest, t_f: float) -> tuple[Plan, tuple[tuple[float, ...], ...]]:
     spec, times = spec_at(req, t_f, max_refinements=2, max_elevations=1)
+    conflicts = passage_conflicts(req, times)
+    if conflicts:
+        raise Infeasible(conflicts)
     return plan(spec, require_verified=False), times
 
 

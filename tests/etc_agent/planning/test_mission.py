@@ -120,6 +120,15 @@ def test_the_shortest_t_f_is_certified_and_above_the_bound():
     assert (round(mp.t_f - 0.1, 6), False) in mp.tries
 
 
+def test_waypoints_passed_close_together_are_refused_before_planning():
+    a = line([0, 0, 20], [8, 75, 25], [0, 150, 25])
+    b = line([15, 0, 25], [7, 75, 25], [15, 150, 30])
+    with pytest.raises(
+        Infeasible, match=r"vehicles 1 and 2 pass waypoints 1.0 m apart at t = .* below the 10 m"
+    ):
+        plan_mission(MissionRequest((a, b), t_f=25.0))
+
+
 def test_a_plan_that_cannot_be_certified_is_refused_with_the_failures():
     # vehicle 2 has to cross vehicle 1's path at once: 12 m/s is not enough for the detour at 13 s
     req = MissionRequest((line([0, 0, 20], [0, 150, 20]), line([15, 0, 20], [-15, 150, 20])), t_f=14.5)
