@@ -1,14 +1,13 @@
 """Real-time factor of one SITL quadrotor's physics + flight controller in one process: prints figures.
 
 Real-time factor = simulated seconds / wall seconds (best of ``--repeat`` runs, so other load on a shared
-machine counts as little as possible).  Three cases at ``--rate-hz`` (400 Hz default):
+machine counts as little as possible).  At ``--rate-hz`` (400 Hz default): physics alone, motors at the
+hover command; then for each flight model (``sitl_vehicle.autopilot.flight_models``, default all three)
+``Vehicle.step`` (physics + its position control) hovering on a position setpoint, and flying a 7 m/s
+circle fed by position+velocity+acceleration setpoints at 50 Hz, with turbulence and a steady wind (the
+wind model's cost included).
 
-* physics alone, motors at the hover command;
-* ``Vehicle.step`` (physics + controller) hovering on a position setpoint;
-* ``Vehicle.step`` flying a 7 m/s circle fed by position+velocity+acceleration setpoints at 50 Hz, with
-  turbulence and a steady wind (the wind model's cost included).
-
-    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3]
+    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...]
 """
 
 from __future__ import annotations
@@ -20,8 +19,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from sitl_vehicle.autopilot.flight_models import MODELS, default_vehicle
 from sitl_vehicle.dynamics.physics import QuadPhysics
-from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle
+from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
 
 
@@ -45,8 +45,8 @@ def physics_only(seconds: float, rate_hz: float) -> float:
     return seconds
 
 
-def hover(seconds: float, rate_hz: float) -> float:
-    v = Vehicle(rate_hz=rate_hz)
+def hover(model: str, seconds: float, rate_hz: float) -> float:
+    v = default_vehicle(model, rate_hz=rate_hz)
     v.physics.set_state(position=(0.0, 0.0, -10.0), motors=(v.airframe.hover_command,) * 4)
     v.set_motors_armed(True)
     v.set_setpoint(Setpoint(pos=np.array([0.0, 0.0, -10.0])))
@@ -55,9 +55,9 @@ def hover(seconds: float, rate_hz: float) -> float:
     return seconds
 
 
-def circle(seconds: float, rate_hz: float) -> float:
+def circle(model: str, seconds: float, rate_hz: float) -> float:
     wind = WindModel(steady_ned=(2.0, -1.0, 0.0), turbulence_intensity=1.0, turbulence_seed=3)
-    v = Vehicle(wind=wind, rate_hz=rate_hz)
+    v = default_vehicle(model, wind, rate_hz)
     radius, speed = 20.0, 7.0
     w = speed / radius
     v.physics.set_state(position=(radius, 0.0, -10.0), motors=(v.airframe.hover_command,) * 4)
@@ -81,15 +81,17 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per run")
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
     args = ap.parse_args()
     print(f"real-time factor at {args.rate_hz:g} Hz, {args.seconds:g} s simulated, best of {args.repeat}")
-    for name, fn in (
-        ("physics only", physics_only),
-        ("physics+controller hover", hover),
-        ("7 m/s circle, wind", circle),
-    ):
-        rtf = best_rtf(lambda fn=fn: fn(args.seconds, args.rate_hz), args.repeat)
-        print(f"  {name:28s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
+
+    def show(name: str, rtf: float) -> None:
+        print(f"  {name:34s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
+
+    show("physics only", best_rtf(lambda: physics_only(args.seconds, args.rate_hz), args.repeat))
+    for m in args.models:
+        for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
+            show(f"{m}: {name}", best_rtf(lambda fn=fn, m=m: fn(m, args.seconds, args.rate_hz), args.repeat))
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Tracking benchmark of the SITL quadrotor's controller: prints figures, asserts nothing.
+"""Tracking benchmark of the SITL quadrotor's flight models side by side: prints figures, asserts nothing.
 
 Setpoints (position + velocity + acceleration) are sampled from a reference at 50 Hz and held between
 updates, as a real autopilot receives them over MAVLink; errors are against the continuous reference.
@@ -9,7 +9,13 @@ updates, as a real autopilot receives them over MAVLink; errors are against the 
 2. A 3-D S curve (a degree-5 Bezier in space flown at 7 m/s along its arc length, with the same
    2 m/s^2 speed ramps): prints RMS and max 3-D error.
 
+Each flight model (``sitl_vehicle.autopilot.flight_models``: ``arducopter``, the ArduCopter default;
+``px4``; ``ideal``) with its personality's default parameters, fed the same setpoints, no drag fed
+forward (as an independent client flies a real autopilot).  Real PX4 SIH, flown that way, gave 1.37 m,
+1.40 m and 2.53 m.
+
     .venv/bin/python bench/sitl_tracking.py [--rate-hz 400] [--setpoint-hz 50] [--wind N,E,D]
+        [--models arducopter px4 ideal]
 """
 
 from __future__ import annotations
@@ -21,7 +27,8 @@ from collections.abc import Callable
 import numpy as np
 
 from etc_agent.planning.bezier import Bezier
-from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle
+from sitl_vehicle.autopilot.flight_models import MODELS, default_vehicle
+from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
 
 Reference = Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -90,9 +97,11 @@ def s_curve_reference() -> tuple[Reference, float]:
     return ref, total
 
 
-def fly(ref: Reference, duration: float, rate_hz: float, setpoint_hz: float, wind: WindModel | None):
+def fly(
+    model: str, ref: Reference, duration: float, rate_hz: float, setpoint_hz: float, wind: WindModel | None
+):
     """Hover at the reference start, then stream it; returns times, positions, reference positions."""
-    vehicle = Vehicle(wind=wind, rate_hz=rate_hz)
+    vehicle = default_vehicle(model, wind, rate_hz)
     p0 = ref(0.0)[0]
     vehicle.physics.set_state(position=p0, motors=(vehicle.airframe.hover_command,) * 4)
     vehicle.set_motors_armed(True)
@@ -116,37 +125,45 @@ def fly(ref: Reference, duration: float, rate_hz: float, setpoint_hz: float, win
     return np.array(ts), np.array(ps), np.array(rs)
 
 
+def figures(model: str, args: argparse.Namespace, wind: WindModel | None) -> dict[str, float]:
+    """The six figures of the module docstring for one flight model."""
+    length = 100.0
+    ref, t_acc_end, t_dec_start = line_reference(length)
+    total = t_dec_start + t_acc_end
+    ts, ps, rs = fly(model, ref, total + 6.0, args.rate_hz, args.setpoint_hz, wind)
+    err = ps - rs
+    cruise = (ts > t_acc_end + 1.0) & (ts < t_dec_start)
+    accel = ts <= t_acc_end
+    out = {
+        "cruise RMS error m": math.sqrt(float(np.mean(np.sum(err[cruise] ** 2, axis=1)))),
+        "lag accelerating at 2 m/s^2 m": float(np.max(-err[accel, 0])),
+        "overshoot on stopping m": max(0.0, float(np.max(ps[ts >= t_dec_start, 0] - length))),
+        "max cross / vertical error m": float(np.max(np.abs(err[:, 1:]))),
+    }
+    ref, total = s_curve_reference()
+    ts, ps, rs = fly(model, ref, total + 3.0, args.rate_hz, args.setpoint_hz, wind)
+    e = np.linalg.norm(ps - rs, axis=1)
+    moving = ts <= total
+    out["3-D S curve at 7 m/s: RMS error m"] = math.sqrt(float(np.mean(e[moving] ** 2)))
+    out["3-D S curve at 7 m/s: max error m"] = float(np.max(e[moving]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--setpoint-hz", type=float, default=50.0)
     ap.add_argument("--wind", type=str, default=None, help="steady wind N,E,D m/s")
+    ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=["arducopter", "px4", "ideal"])
     args = ap.parse_args()
     wind = WindModel(steady_ned=[float(x) for x in args.wind.split(",")]) if args.wind else None
-
-    length = 100.0
-    ref, t_acc_end, t_dec_start = line_reference(length)
-    total = t_dec_start + t_acc_end
-    ts, ps, rs = fly(ref, total + 6.0, args.rate_hz, args.setpoint_hz, wind)
-    err = ps - rs
-    cruise = (ts > t_acc_end + 1.0) & (ts < t_dec_start)
-    accel = ts <= t_acc_end
-    rms_cruise = math.sqrt(float(np.mean(np.sum(err[cruise] ** 2, axis=1))))
-    lag_accel = float(np.max(-err[accel, 0]))
-    overshoot = max(0.0, float(np.max(ps[ts >= t_dec_start, 0] - length)))
-    print(f"straight line 7 m/s, setpoints p+v+a at {args.setpoint_hz:g} Hz, physics {args.rate_hz:g} Hz")
-    print(f"  cruise RMS error        {rms_cruise:.3f} m   (ArduCopter SITL 0.10 m)")
-    print(f"  lag accelerating 2 m/s2 {lag_accel:.3f} m   (ArduCopter SITL 0.35 m)")
-    print(f"  overshoot on stopping   {overshoot:.3f} m   (ArduCopter SITL 0.76 m)")
-    print(f"  max cross/vertical err  {float(np.max(np.abs(err[:, 1:]))):.3f} m")
-
-    ref, total = s_curve_reference()
-    ts, ps, rs = fly(ref, total + 3.0, args.rate_hz, args.setpoint_hz, wind)
-    e = np.linalg.norm(ps - rs, axis=1)
-    moving = ts <= total
-    print(f"3-D S curve at 7 m/s ({total:.1f} s, Bezier degree 5)")
-    print(f"  RMS error               {math.sqrt(float(np.mean(e[moving] ** 2))):.3f} m")
-    print(f"  max error               {float(np.max(e[moving])):.3f} m")
+    results = {m: figures(m, args, wind) for m in args.models}
+    print(f"straight line and S curve at 7 m/s, setpoints p+v+a at {args.setpoint_hz:g} Hz, physics"
+          f" {args.rate_hz:g} Hz")  # fmt: skip
+    print("| figure | " + " | ".join(args.models) + " |")
+    print("|---|" + "---:|" * len(args.models))
+    for name in results[args.models[0]]:
+        print(f"| {name} | " + " | ".join(f"{results[m][name]:.3f}" for m in args.models) + " |")
 
 
 if __name__ == "__main__":

@@ -81,6 +81,16 @@ def flight_model(name: str | None, personality: str) -> FlightModel:
     return model
 
 
+def default_vehicle(
+    name: str, wind: WindModel | None = None, rate_hz: float = 400.0, sysid: int = 1
+) -> Vehicle:
+    """The vehicle core of model ``name`` with its personality's default parameters (the personality the
+    model needs; ardupilot for ``ideal``): what a bench flies."""
+    model = MODELS[name]
+    personality = model.personality or "ardupilot"
+    return build_vehicle(model, param_table(model, personality, sysid), wind, rate_hz)
+
+
 def param_table(model: FlightModel, personality: str, sysid: int) -> ParamTable:
     """The vehicle's parameter table: its personality's, plus what the model adds."""
     return ParamTable(personality, sysid, model.extra_params())
@@ -104,11 +114,14 @@ def controller_limits(params: ParamTable, base: ControllerLimits | None = None) 
     return dataclasses.replace(base, max_tilt=math.radians(params.get("ANGLE_MAX") / 100.0))
 
 
-def build_vehicle(model: FlightModel, params: ParamTable, wind: WindModel | None = None) -> Vehicle:
-    """The vehicle core of ``model`` with the parameters' limits and gains."""
+def build_vehicle(
+    model: FlightModel, params: ParamTable, wind: WindModel | None = None, rate_hz: float = 400.0
+) -> Vehicle:
+    """The vehicle core of ``model`` with the parameters' limits and gains, stepped at ``rate_hz``."""
     return Vehicle(
         model.airframe,
         wind=wind,
+        rate_hz=rate_hz,
         gains=px4_gains(params) if model.px4_gains else None,
         limits=controller_limits(params),
         psc=psc_params(params) if model.psc else None,
