@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -117,6 +118,7 @@ def main() -> int:
             for kind, extra in kinds.items():
                 name = f"{kind}-k{k:g}-{ff}" + ("" if args.regulation is None else f"-reg{args.regulation:g}")
                 out = OUT / "autopilots" / name
+                shutil.rmtree(out, ignore_errors=True)  # this bench's own folder: a fresh run each time
                 opts = FleetOptions(
                     scenario=PAPER,
                     speedup=k,

@@ -36,7 +36,7 @@ from pathlib import Path
 from etc_agent.coordination.setpoint_limits import FEEDFORWARD_MODES
 from etc_agent.coordination.trigger import parse_comm
 from etc_agent.fleet.operator_cli import add_operator_commands, run_operator
-from etc_agent.fleet.supervisor import VEHICLES, FleetOptions, autopilot_sitl, run_fleet
+from etc_agent.fleet.supervisor import VEHICLES, FleetOptions, autopilot_sitl, holds_a_run, run_fleet
 from etc_agent.fleet.sweep import add_sweep_commands, run_command
 from network import diagnostics
 from network.auth import FleetSecret
@@ -190,6 +190,8 @@ def main(argv: list[str] | None = None) -> int:
         flight_model(args.controller, args.personality)
     except ValueError as exc:
         ap.error(f"--controller: {exc}")
+    if args.out is not None and holds_a_run(Path(args.out)):
+        ap.error(f"--out {args.out} already holds a run: give another folder or remove it")
     if args.regulation is not None and not args.regulation >= 0:
         ap.error(f"--regulation {args.regulation}: must be >= 0")
     if not args.margin >= 0:

@@ -158,14 +158,27 @@ def default_out(sc: Scenario) -> Path:
     return Path("runs") / f"{sc.name}-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
 
 
+def holds_a_run(out: Path) -> bool:
+    """Whether ``out`` already holds a run (an agent log or a summary): the agents append to their logs
+    (a restarted agent's lives share one), so a second run there would be summed with the first."""
+    return (out / "summary.json").exists() or any(out.glob("agent_*.jsonl"))
+
+
+def new_run_folder(out: Path) -> Path:
+    """``out`` created for a new run; a ValueError if it already holds one."""
+    if holds_a_run(out):
+        raise ValueError(f"{out} already holds a run: give another --out or remove it")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
 class Fleet:
     """One run of the multi-process fleet (``run()``); always stops its children."""
 
     def __init__(self, opts: FleetOptions) -> None:
         self.opts = opts
         doc, self.sc = scenario_with_overrides(opts.scenario, opts)
-        self.out = Path(opts.out or default_out(self.sc))
-        self.out.mkdir(parents=True, exist_ok=True)
+        self.out = new_run_folder(Path(opts.out or default_out(self.sc)))
         (self.out / "logs").mkdir(exist_ok=True)
         self.scenario_path = self.out / "scenario.toml"
         self.scenario_path.write_text(tomli_w.dumps(doc), encoding="utf-8")
@@ -614,8 +627,7 @@ def run_processes(opts: FleetOptions) -> tuple[Path, dict]:
 def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
     """The same mission in one process on a virtual clock, leaving the same run folder."""
     doc, sc = scenario_with_overrides(opts.scenario, opts)
-    out = Path(opts.out or default_out(sc))
-    out.mkdir(parents=True, exist_ok=True)
+    out = new_run_folder(Path(opts.out or default_out(sc)))
     (out / "scenario.toml").write_text(tomli_w.dumps(doc), encoding="utf-8")
     agents = {
         v.id: AgentCore(sc, v.id, opts.comm, refresh_s=opts.refresh, feedforward=opts.feedforward)

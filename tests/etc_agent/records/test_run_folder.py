@@ -7,8 +7,12 @@ import json
 import shutil
 from pathlib import Path
 
+import pytest
+
+from etc_agent.fleet.cli import main as fleet_main
 from etc_agent.fleet.inprocess import FleetRun
-from etc_agent.fleet.supervisor import gate_counters, last_tick, summarize_run
+from etc_agent.fleet.supervisor import gate_counters, last_tick, new_run_folder, summarize_run
+from tests.paths import PAPER
 
 
 def test_summarize_run_matches_the_in_process_summary(flown: tuple[Path, FleetRun], tmp_path: Path) -> None:
@@ -54,3 +58,15 @@ def test_last_tick_gives_the_latest_tick_as_written(flown) -> None:
     last = last_tick(out / "agent_1.jsonl")
     line = (out / "agent_1.jsonl").read_text().splitlines()
     assert last == json.loads([x for x in line if '"k":"tick"' in x][-1])
+
+
+def test_a_folder_that_holds_a_run_is_refused_for_a_new_one(flown, tmp_path: Path, capsys) -> None:
+    """The agents append to their logs, so a second run into the same folder would be summed with the
+    first: the launcher refuses it, and the command line says why with exit 2."""
+    out, _ = flown
+    with pytest.raises(ValueError, match="already holds a run"):
+        new_run_folder(out)
+    assert new_run_folder(tmp_path / "fresh").is_dir()
+    with pytest.raises(SystemExit) as exc:
+        fleet_main(["run", str(PAPER), "--inprocess", "--out", str(out)])
+    assert exc.value.code == 2 and "already holds a run" in capsys.readouterr().err
