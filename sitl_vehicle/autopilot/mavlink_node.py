@@ -1,7 +1,19 @@
 """The SITL vehicle's MAVLink protocol node: bytes in, autopilot calls, bytes out; no sockets.
 
-``MavlinkNode`` (no I/O): bytes in -> decoded messages -> autopilot calls / parameter protocol / stream
-settings -> encoded bytes out (collected in ``outbuf``).  Rules:
+``MavlinkNode`` (no I/O): bytes in on a link -> decoded messages -> autopilot calls / parameter protocol /
+stream settings -> encoded bytes out, by link (``take_output``).  Rules:
+
+* links (``open_link``): the vehicle speaks on several MAVLink channels at once, as an autopilot does on
+  its serial ports and UDP links; each has its own parser, sequence numbers and stream rates.  A stream
+  request (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM) changes only the link it came in on, as the MAVLink
+  message-rate rule says and ArduPilot (per serial port, its SRn_ rates) and PX4 (per MAVLink instance) do:
+  a ground station cannot slow or stop another link's streams.  A link starts with what the personality
+  streams unasked: ArduCopter nothing; PX4 its default set, and on a ground-station link
+  (``ground_station``) what PX4 SITL's GCS link streams (``telemetry.PX4_GCS_LINK_RATES``).  Replies
+  (COMMAND_ACK, PARAM_VALUE of a read or list, MESSAGE_INTERVAL, a requested message, TIMESYNC) go to
+  the link that asked; HEARTBEAT (1 Hz), STATUSTEXT, the once-only home and origin, and the PARAM_VALUE
+  of a changed parameter go to every link.  Any link may command the vehicle; a link nobody listens to
+  (``producing`` False) is not fed;
 
 * messages whose ``target_system`` is neither ours nor 0 (broadcast), or whose ``target_component`` is
   neither 1 nor 0, are ignored and counted (``wrong_target``); undecodable bytes (``bad_data``) and
@@ -14,14 +26,16 @@ settings -> encoded bytes out (collected in ``outbuf``).  Rules:
 * TIMESYNC with tc1 = 0 is answered with tc1 = our simulated time in ns and the sender's ts1;
 * PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET -> PARAM_VALUE (a rejected set answers the
   unchanged value; an unknown name gets no answer, as on ArduPilot).
-* signing (``signing_key``, 32 bytes): every message sent is signed (MAVLink 2 signing, timestamps from
-  the wall clock), and a received message is handled only if its signature verifies with the key and its
-  timestamp is fresh for its stream; the only unsigned ones let in are HEARTBEAT and RADIO_STATUS, as
-  ArduPilot lets RADIO_STATUS in.  The rest are dropped: ``signature_rejected`` counts them all,
-  ``signature_rejected_<reason>`` by reason (``unsigned``, ``bad_signature``, ``replayed``: a timestamp
-  not newer than its stream's), ``rejected_commands`` those that would command the vehicle
-  (COMMAND_LONG/INT, SET_MODE, SET_POSITION_TARGET_*, PARAM_SET, SETUP_SIGNING, ...), and a forged
-  message cannot advance a stream's timestamp (:func:`network.mavlink_signing.harden_mavlink_signing`);
+* signing (``signing_key``, 32 bytes): every message sent on every link is signed (MAVLink 2 signing,
+  timestamps from the wall clock, link id = the link's id), and a received message is handled only if its
+  signature verifies with the key and its timestamp is fresh for its stream (the streams' timestamps are
+  shared by all links, so a message captured on one link cannot be replayed on another); the only
+  unsigned ones let in are HEARTBEAT and RADIO_STATUS, as ArduPilot lets RADIO_STATUS in.  The rest are
+  dropped: ``signature_rejected`` counts them all, ``signature_rejected_<reason>`` by reason
+  (``unsigned``, ``bad_signature``, ``replayed``: a timestamp not newer than its stream's),
+  ``rejected_commands`` those that would command the vehicle (COMMAND_LONG/INT, SET_MODE,
+  SET_POSITION_TARGET_*, PARAM_SET, SETUP_SIGNING, ...), and a forged message cannot advance a stream's
+  timestamp (:func:`network.mavlink_signing.harden_mavlink_signing`);
 * SETUP_SIGNING installs its key (``signing_key_installed``) and signs from then on, as ArduPilot does; a
   vehicle that has a key takes it only signed with that key (the rule above), one without a key from
   anyone who can reach its port (ArduPilot: its USB port).
@@ -33,6 +47,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -44,6 +59,7 @@ from sitl_vehicle.autopilot.state_machine import MASK_POS, FlightStack, TargetOu
 from sitl_vehicle.autopilot.telemetry import (
     DATA_STREAMS,
     PX4_DEFAULT_RATES,
+    PX4_GCS_LINK_RATES,
     STREAMABLE,
     Home,
     StreamSchedule,
@@ -86,6 +102,20 @@ class _Sink:
         self.chunks.append(bytes(buf))
 
 
+@dataclass
+class Link:
+    """One MAVLink channel: its own codec (parser, sequence numbers, outgoing signing timestamp), stream
+    schedule and output.  ``producing``: whether anyone takes its output (a channel nobody listens to is
+    not fed)."""
+
+    id: int
+    mav: mavlink.MAVLink
+    sink: _Sink
+    streams: StreamSchedule
+    defaults: dict[int, float]
+    producing: bool = True
+
+
 class MavlinkNode:
     """The vehicle's MAVLink protocol engine (no sockets, no clocks: time is ``stack.t``)."""
 
@@ -102,39 +132,76 @@ class MavlinkNode:
         self.params = params
         self.home = home
         self.sysid = sysid
-        self.sink = _Sink()
-        self.mav = mavlink.MAVLink(self.sink, srcSystem=sysid, srcComponent=M.MAV_COMP_ID_AUTOPILOT1)
-        self.mav.robust_parsing = True
-        self._verdict: SignatureVerdict | None = None
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=M.MAV_COMP_ID_AUTOPILOT1)  # builds
+        self.links: dict[int, Link] = {}
+        self._next_link = 0
+        self.signing_key: bytes | None = None
+        self._stream_timestamps: dict[tuple[int, int, int], int] = {}  # shared by every link
         if signing_key is not None:
             if len(signing_key) != 32:
                 raise ValueError(f"MAVLink signing key: {len(signing_key)} bytes, expected 32")
             self._sign(signing_key, signing_timestamp(time.time()))
         self.telemetry = Telemetry(self.mav, stack, home, uid=0x5E11_0000 + sysid)
-        self.streams = StreamSchedule()
         self.counters: dict[str, int] = {}
         self.received: list[bytes] = []  # raw incoming messages since the last drain (for the tlog)
         self._next_heartbeat = 0.0
         self._home_sent = False
         self.on_param_set: Callable[[str], None] | None = None  # called after a parameter changed
-        if self.autopilot.personality.is_px4:
-            for msg_id, hz in PX4_DEFAULT_RATES.items():
-                self.streams.set_rate(msg_id, hz, 0.0)
+
+    # --------------------------------------------------------------------------------------- links
+    def open_link(self, ground_station: bool = False) -> int:
+        """A new channel (module docstring: what it streams from the start); returns its id."""
+        lid, self._next_link = self._next_link, self._next_link + 1
+        mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=M.MAV_COMP_ID_AUTOPILOT1)
+        mav.robust_parsing = True
+        sink = _Sink()
+        mav.file = sink
+        if not self.autopilot.personality.is_px4:
+            defaults: dict[int, float] = {}
+        else:
+            defaults = PX4_GCS_LINK_RATES if ground_station else PX4_DEFAULT_RATES
+        link = Link(lid, mav, sink, StreamSchedule(), dict(defaults))
+        for msg_id, hz in defaults.items():
+            link.streams.set_rate(msg_id, hz, self.stack.t)
+        self.links[lid] = link
+        if self.signing_key is not None:
+            self._sign_link(link, signing_timestamp(time.time()))
+        return lid
+
+    def close_link(self, lid: int) -> None:
+        self.links.pop(lid, None)
+
+    def set_producing(self, lid: int, producing: bool) -> None:
+        self.links[lid].producing = producing
+
+    def reset_input(self, lid: int) -> None:
+        """Forget a partial incoming message (a new client took the channel)."""
+        mav = self.links[lid].mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
 
     # ------------------------------------------------------------------------------------ plumbing
     def _sign(self, key: bytes, timestamp: int) -> None:
-        """Sign everything sent with ``key`` from now on and take only what verifies (module docstring)."""
-        sg = self.mav.signing
-        sg.secret_key, sg.sign_outgoing = key, True
-        sg.allow_unsigned_callback = self._allow_unsigned
-        sg.timestamp = max(timestamp, signing_timestamp(time.time()))
-        sg.stream_timestamps.clear()
-        if self._verdict is None:
-            self._verdict = harden_mavlink_signing(self.mav)
+        """Sign everything sent with ``key`` from now on, on every link, and take only what verifies
+        (module docstring)."""
+        self.signing_key = key
+        self._stream_timestamps.clear()
+        for link in self.links.values():
+            self._sign_link(link, timestamp)
 
-    def _allow_unsigned(self, _mav: mavlink.MAVLink, msg_id: int) -> bool:
+    def _sign_link(self, link: Link, timestamp: int) -> None:
+        sg = link.mav.signing
+        first = sg.secret_key is None
+        sg.secret_key, sg.sign_outgoing, sg.link_id = self.signing_key, True, link.id & 0xFF
+        sg.timestamp = max(timestamp, signing_timestamp(time.time()))
+        sg.stream_timestamps = self._stream_timestamps
+        if first:
+            verdict = harden_mavlink_signing(link.mav)
+            sg.allow_unsigned_callback = lambda _mav, msg_id: self._allow_unsigned(verdict, msg_id)
+
+    def _allow_unsigned(self, verdict: SignatureVerdict, msg_id: int) -> bool:
         """pymavlink's question for a message without a valid signature: let it in?"""
-        reason = self._verdict.take() if self._verdict is not None else "unsigned"
+        reason = verdict.take()
         if msg_id in UNSIGNED_ALLOWED:
             return True
         self.count(f"signature_rejected_{reason}")
@@ -145,29 +212,38 @@ class MavlinkNode:
     def count(self, key: str, n: int = 1) -> None:
         self.counters[key] = self.counters.get(key, 0) + n
 
-    def send(self, msg: mavlink.MAVLink_message | None) -> None:
+    def _send(self, link: Link, msg: mavlink.MAVLink_message | None) -> None:
         if msg is not None:
-            self.mav.send(msg)
+            link.mav.send(msg)
             self.count("tx")
 
-    def take_output(self) -> list[bytes]:
-        """Encoded messages produced since the last call."""
-        out, self.sink.chunks = self.sink.chunks, []
+    def broadcast(self, msg: mavlink.MAVLink_message | None) -> None:
+        """``msg`` on every link somebody listens to."""
+        for link in self.links.values():
+            if link.producing:
+                self._send(link, msg)
+
+    def take_output(self) -> dict[int, list[bytes]]:
+        """Encoded messages produced since the last call, by link id (links without output left out)."""
+        out = {}
+        for lid, link in self.links.items():
+            if link.sink.chunks:
+                out[lid], link.sink.chunks = link.sink.chunks, []
         return out
 
-    def feed(self, data: bytes) -> None:
-        """Parse incoming bytes and handle every complete message."""
+    def feed(self, lid: int, data: bytes) -> None:
+        """Parse bytes that came in on link ``lid`` and handle every complete message."""
+        link = self.links[lid]
         try:
-            msgs = self.mav.parse_buffer(data) or []
+            msgs = link.mav.parse_buffer(data) or []
         except Exception:  # pymavlink can still raise on pathological input
             self.count("parse_errors")
-            self.mav.buf = bytearray()
-            self.mav.buf_index = 0
+            self.reset_input(lid)
             return
         for msg in msgs:
-            self.handle(msg)
+            self.handle(link, msg)
 
-    def handle(self, msg: mavlink.MAVLink_message) -> None:
+    def handle(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         if isinstance(msg, M.MAVLink_bad_data):
             self.count("signature_rejected" if "signature" in str(msg.reason) else "bad_data")
             return
@@ -186,52 +262,58 @@ class MavlinkNode:
             self.count("unhandled")
             return
         try:
-            handler(self, msg)
+            handler(self, link, msg)
         except Exception as exc:  # bad input never crashes the vehicle
             self.count("handler_errors")
             log.error("error handling %s: %r", msg.get_type(), exc)
 
     # ---------------------------------------------------------------------------------- per frame
     def frame(self) -> None:
-        """After each simulation frame: heartbeat, STATUSTEXT, due streams."""
+        """After each simulation frame: heartbeat, STATUSTEXT (every link), each link's due streams (a
+        message due on several links is built once)."""
         t = self.stack.t
         if t + 1e-9 >= self._next_heartbeat:
             self._next_heartbeat = max(self._next_heartbeat + 1.0, t + 0.5)
-            self.send(self.telemetry.heartbeat())
+            self.broadcast(self.telemetry.heartbeat())
         if not self._home_sent and self.autopilot.estimator_ready:
             self._home_sent = True  # ArduPilot announces the origin and home once the EKF has them
-            self.send(self.telemetry.gps_global_origin())
-            self.send(self.telemetry.home_position())
+            self.broadcast(self.telemetry.gps_global_origin())
+            self.broadcast(self.telemetry.home_position())
         self.flush_statustext()
-        for msg_id in self.streams.due(t):
-            self.send(self.telemetry.build(msg_id))
+        built: dict[int, mavlink.MAVLink_message | None] = {}
+        for link in self.links.values():
+            if not link.producing:
+                continue
+            for msg_id in link.streams.due(t):
+                if msg_id not in built:
+                    built[msg_id] = self.telemetry.build(msg_id)
+                self._send(link, built[msg_id])
 
     def flush_statustext(self) -> None:
         for severity, text in self.autopilot.outbox:
-            self.send(self.mav.statustext_encode(severity, text.encode()[:50]))
+            self.broadcast(self.mav.statustext_encode(severity, text.encode()[:50]))
         self.autopilot.outbox.clear()
 
     # ------------------------------------------------------------------------------------ handlers
-    def _ack(self, msg: mavlink.MAVLink_message, command: int, result: int) -> None:
+    def _ack(self, link: Link, msg: mavlink.MAVLink_message, command: int, result: int) -> None:
         self.count(f"ack_{result}")
-        self.send(
-            self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        )
+        ack = self.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        self._send(link, ack)
 
-    def _on_command_long(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_command_long(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-        self._command(msg, msg.command, p)
+        self._command(link, msg, msg.command, p)
 
-    def _on_command_int(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_command_int(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-        self._command(msg, msg.command, p)
+        self._command(link, msg, msg.command, p)
 
-    def _command(self, msg: mavlink.MAVLink_message, cmd: int, p: tuple[float, ...]) -> None:
+    def _command(self, link: Link, msg: mavlink.MAVLink_message, cmd: int, p: tuple[float, ...]) -> None:
         t, state = self.stack.t, self.stack.state()
         if cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
-            result = self._set_interval(p[0], p[1])
+            result = self._set_interval(link, p[0], p[1])
         elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
-            result = self._get_interval(p[0])
+            result = self._get_interval(link, p[0])
         elif cmd in (
             M.MAV_CMD_REQUEST_MESSAGE,
             M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -248,8 +330,8 @@ class MavlinkNode:
                 result = M.MAV_RESULT_ACCEPTED
             else:  # a message it has but cannot build yet (no home), or one it does not have
                 result = M.MAV_RESULT_FAILED if known else M.MAV_RESULT_DENIED
-            self._ack(msg, cmd, result)
-            self.send(reply)
+            self._ack(link, msg, cmd, result)
+            self._send(link, reply)
             return
         else:
             try:
@@ -260,54 +342,56 @@ class MavlinkNode:
                 result = M.MAV_RESULT_FAILED
             if result == M.MAV_RESULT_UNSUPPORTED:
                 self.count("unsupported_commands")
-        self._ack(msg, cmd, result)
+        self._ack(link, msg, cmd, result)
         self.flush_statustext()
 
     def _known(self, msg_id: float) -> bool:
         return math.isfinite(msg_id) and int(msg_id) in STREAMABLE
 
-    def _set_interval(self, msg_id: float, interval_us: float) -> int:
+    def _set_interval(self, link: Link, msg_id: float, interval_us: float) -> int:
         if not self._known(msg_id) or not math.isfinite(interval_us):
             return M.MAV_RESULT_DENIED
         mid = int(msg_id)
         if interval_us < 0:
-            self.streams.set_rate(mid, 0.0, self.stack.t)
+            link.streams.set_rate(mid, 0.0, self.stack.t)
         elif interval_us == 0:
-            self.streams.set_rate(mid, PX4_DEFAULT_RATES.get(mid, DEFAULT_STREAM_HZ), self.stack.t)
+            hz = link.defaults.get(mid) or PX4_DEFAULT_RATES.get(mid, DEFAULT_STREAM_HZ)
+            link.streams.set_rate(mid, hz, self.stack.t)
         else:
-            self.streams.set_rate(mid, min(1e6 / interval_us, MAX_STREAM_HZ), self.stack.t)
+            link.streams.set_rate(mid, min(1e6 / interval_us, MAX_STREAM_HZ), self.stack.t)
         return M.MAV_RESULT_ACCEPTED
 
-    def _get_interval(self, msg_id: float) -> int:
+    def _get_interval(self, link: Link, msg_id: float) -> int:
         if not self._known(msg_id):
             return M.MAV_RESULT_DENIED
         mid = int(msg_id)
-        interval = 1.0 if mid == M.MAVLINK_MSG_ID_HEARTBEAT else self.streams.interval(mid)
-        self.send(self.mav.message_interval_encode(mid, -1 if interval is None else int(interval * 1e6)))
+        interval = 1.0 if mid == M.MAVLINK_MSG_ID_HEARTBEAT else link.streams.interval(mid)
+        us = -1 if interval is None else int(interval * 1e6)
+        self._send(link, self.mav.message_interval_encode(mid, us))
         return M.MAV_RESULT_ACCEPTED
 
-    def _on_set_mode(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_set_mode(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         ap = self.autopilot
         if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            self._ack(msg, M.MAVLINK_MSG_ID_SET_MODE, M.MAV_RESULT_DENIED)
+            self._ack(link, msg, M.MAVLINK_MSG_ID_SET_MODE, M.MAV_RESULT_DENIED)
             return
         mode = ap.personality.decode(msg.custom_mode)
         result = ap.set_mode(self.stack.t, mode, msg.custom_mode, self.stack.state())
-        self._ack(msg, M.MAVLINK_MSG_ID_SET_MODE, result)
+        self._ack(link, msg, M.MAVLINK_MSG_ID_SET_MODE, result)
         self.flush_statustext()
 
-    def _on_request_data_stream(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_request_data_stream(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         group = DATA_STREAMS.get(msg.req_stream_id)
         if group is None:
             self.count("unknown_data_stream")
             return
         hz = float(msg.req_message_rate) if msg.start_stop else 0.0
         for mid in group:
-            self.streams.set_rate(mid, hz, self.stack.t)
+            link.streams.set_rate(mid, hz, self.stack.t)
 
-    def _on_timesync(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_timesync(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         if msg.tc1 == 0:
-            self.send(self.mav.timesync_encode(int(self.stack.t * 1e9), msg.ts1))
+            self._send(link, self.mav.timesync_encode(int(self.stack.t * 1e9), msg.ts1))
 
     def _position_target(
         self, msg: mavlink.MAVLink_message, frame: int, pos: tuple[float, float, float]
@@ -327,10 +411,10 @@ class MavlinkNode:
         if outcome is TargetOutcome.INVALID:
             self.flush_statustext()
 
-    def _on_set_position_target_local_ned(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_set_position_target_local_ned(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         self._position_target(msg, msg.coordinate_frame, (msg.x, msg.y, msg.z))
 
-    def _on_set_position_target_global_int(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_set_position_target_global_int(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         """Global targets become LOCAL_NED ones: frames 5 (AMSL), 6 and 11 (relative to home)."""
         if msg.type_mask & MASK_POS:
             self._position_target(msg, M.MAV_FRAME_LOCAL_NED, (0.0, 0.0, 0.0))
@@ -346,17 +430,20 @@ class MavlinkNode:
         ned = _enu_to_ned(geodetic_to_enu(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt, self.home.origin))
         self._position_target(msg, M.MAV_FRAME_LOCAL_NED, (float(ned[0]), float(ned[1]), float(ned[2])))
 
-    def _param_value(self, name: str) -> None:
+    def _param_value(self, name: str, link: Link | None) -> None:
+        """PARAM_VALUE of ``name`` on ``link`` (None: every link, as after a PARAM_SET)."""
         pt = self.params
-        self.send(
-            self.mav.param_value_encode(
-                name.encode(), pt.wire_value(name), pt.ptype(name), len(pt), pt.index(name)
-            )
+        msg = self.mav.param_value_encode(
+            name.encode(), pt.wire_value(name), pt.ptype(name), len(pt), pt.index(name)
         )
+        if link is None:
+            self.broadcast(msg)
+        else:
+            self._send(link, msg)
 
-    def _on_param_request_list(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_param_request_list(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         for name in self.params.names():
-            self._param_value(name)
+            self._param_value(name, link)
 
     @staticmethod
     def _param_name(raw: str | bytes) -> str:
@@ -364,16 +451,16 @@ class MavlinkNode:
             raw = raw.decode("ascii", errors="replace")
         return raw.split("\x00", 1)[0]
 
-    def _on_param_request_read(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_param_request_read(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         name = (
             self.params.name_at(msg.param_index) if msg.param_index >= 0 else self._param_name(msg.param_id)
         )
         if name is None or not self.params.has(name):
             self.count("param_unknown")
             return
-        self._param_value(name)
+        self._param_value(name, link)
 
-    def _on_param_set(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_param_set(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         name = self._param_name(msg.param_id)
         if not self.params.has(name):
             self.count("param_unknown")
@@ -383,12 +470,12 @@ class MavlinkNode:
             self.count("param_rejected")
         elif self.on_param_set is not None:
             self.on_param_set(name)
-        self._param_value(name)
+        self._param_value(name, None)
 
-    def _on_heartbeat(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_heartbeat(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         self.count("gcs_heartbeats")
 
-    def _on_setup_signing(self, msg: mavlink.MAVLink_message) -> None:
+    def _on_setup_signing(self, link: Link, msg: mavlink.MAVLink_message) -> None:
         key = bytes(msg.secret_key)
         if len(key) != 32 or key == bytes(32):
             self.count("bad_setup_signing")

@@ -110,6 +110,18 @@ PX4_DEFAULT_RATES: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 1.0,
 }
 
+# What PX4 SITL streams on its ground-station link (udp 18570 + I to 14550, "normal" mode): its default
+# set with VFR_HUD, and the five messages its SITL startup raises to 50 Hz on that link.
+PX4_GCS_LINK_RATES: dict[int, float] = {
+    **PX4_DEFAULT_RATES,
+    M.MAVLINK_MSG_ID_VFR_HUD: 4.0,
+    M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 50.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+}
+
 
 @dataclass(frozen=True)
 class Home:

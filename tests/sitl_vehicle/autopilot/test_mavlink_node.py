@@ -23,21 +23,42 @@ LOCAL_POSITION_NED = M.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 class Gcs:
     """A GCS codec (sysid 255) wired to a node: ``send`` feeds the node, ``inbox`` decodes its output."""
 
-    def __init__(self, personality: str = "ardupilot", sysid: int = 3) -> None:
-        params = ParamTable(personality, sysid)
-        ap = Autopilot(
-            Personality(personality), params, AutopilotConfig(ekf_delay_s=1.0, home_alt_amsl=488.0)
-        )
-        self.node = MavlinkNode(FlightStack(Vehicle(), ap), params, Home(47.0, 8.0, 488.0), sysid)
-        self.mav = M.MAVLink(None, srcSystem=255, srcComponent=190)
+    def __init__(
+        self,
+        personality: str = "ardupilot",
+        sysid: int = 3,
+        on: Gcs | None = None,
+        ground_station: bool = False,
+    ) -> None:
+        """A vehicle of its own, or (``on``) a further client on another client's vehicle."""
+        if on is not None:
+            self.node, self.link = on.node, on.node.open_link(ground_station)
+        else:
+            params = ParamTable(personality, sysid)
+            ap = Autopilot(
+                Personality(personality), params, AutopilotConfig(ekf_delay_s=1.0, home_alt_amsl=488.0)
+            )
+            self.attach(MavlinkNode(FlightStack(Vehicle(), ap), params, Home(47.0, 8.0, 488.0), sysid))
+        self.mav = M.MAVLink(None, srcSystem=255 if on is None else 254, srcComponent=190)
         self.rx = M.MAVLink(None)
         self.rx.robust_parsing = True
 
+    def attach(self, node: MavlinkNode) -> None:
+        """Talk to ``node`` over a link of its own."""
+        self.node = node
+        self.link = node.open_link()
+
+    def feed(self, data: bytes) -> None:
+        self.node.feed(self.link, data)
+
     def send(self, msg) -> None:
-        self.node.feed(msg.pack(self.mav))
+        self.feed(msg.pack(self.mav))
 
     def inbox(self) -> list:
-        return [m for c in self.node.take_output() for m in (self.rx.parse_buffer(c) or [])]
+        """What the node sent this client since the last look (other links' output stays queued)."""
+        link = self.node.links[self.link]
+        chunks, link.sink.chunks = link.sink.chunks, []
+        return [m for c in chunks for m in (self.rx.parse_buffer(c) or [])]
 
     def of(self, kind: str) -> list:
         return [m for m in self.inbox() if m.get_type() == kind]
@@ -201,8 +222,8 @@ def test_time_boot_ms_is_simulated_time_whatever_the_wall_clock():
 
 def test_garbage_and_unknown_messages_are_counted_not_raised():
     g = Gcs()
-    g.node.feed(bytes(range(256)) * 4)
-    g.node.feed(b"\xfd\x09\x00\x00\x00\xff\xbe\x39\x30\x00" + b"\x00" * 20)  # unknown msg id 12345
+    g.feed(bytes(range(256)) * 4)
+    g.feed(b"\xfd\x09\x00\x00\x00\xff\xbe\x39\x30\x00" + b"\x00" * 20)  # unknown msg id 12345
     assert g.node.counters.get("bad_data", 0) + g.node.counters.get("unknown_msgs", 0) > 0
     assert (
         g.command(SET_INTERVAL, LOCAL_POSITION_NED, 20_000)[0].result == M.MAV_RESULT_ACCEPTED

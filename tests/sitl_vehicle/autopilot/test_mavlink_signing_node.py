@@ -22,7 +22,7 @@ SET_INTERVAL = M.MAV_CMD_SET_MESSAGE_INTERVAL
 def signing_gcs(key: bytes | None, vehicle_key: bytes | None = KEY) -> Gcs:
     g = Gcs()
     if vehicle_key is not None:  # the node as sitl-vehicle --signing-key-file builds it
-        g.node = MavlinkNode(g.node.stack, g.node.params, g.node.home, g.node.sysid, signing_key=vehicle_key)
+        g.attach(MavlinkNode(g.node.stack, g.node.params, g.node.home, g.node.sysid, signing_key=vehicle_key))
     if key is not None:
         g.mav.signing.secret_key, g.mav.signing.sign_outgoing = key, True
         g.mav.signing.timestamp = signing_timestamp(time.time())
@@ -41,23 +41,23 @@ def acks(g: Gcs) -> list:
 
 def test_unsigned_badly_signed_and_replayed_commands_are_refused_and_counted():
     unsigned = signing_gcs(None)
-    unsigned.node.feed(interval(unsigned))
+    unsigned.feed(interval(unsigned))
     assert acks(unsigned) == []
     c = unsigned.node.counters
     assert c["signature_rejected_unsigned"] == 1 and c["rejected_commands"] == 1
 
     forged = signing_gcs(os.urandom(32))
-    forged.node.feed(interval(forged))
+    forged.feed(interval(forged))
     assert forged.node.counters["signature_rejected_bad_signature"] == 1
     assert "signature_rejected_unsigned" not in forged.node.counters
 
     g = signing_gcs(KEY)
     first = interval(g)
-    g.node.feed(first)
+    g.feed(first)
     assert [a.result for a in acks(g)] == [M.MAV_RESULT_ACCEPTED]  # signed with its key: obeyed
-    g.node.feed(first)  # the same bytes again
+    g.feed(first)  # the same bytes again
     assert acks(g) == [] and g.node.counters["signature_rejected_replayed"] == 1
-    g.node.feed(interval(g))  # a new one with a fresh timestamp is obeyed again
+    g.feed(interval(g))  # a new one with a fresh timestamp is obeyed again
     assert [a.result for a in acks(g)] == [M.MAV_RESULT_ACCEPTED]
     assert g.node.counters["rejected_commands"] == 1
 
@@ -66,13 +66,13 @@ def test_setup_signing_installs_the_key_and_only_signed_commands_count_from_then
     g = signing_gcs(None, vehicle_key=None)
     g.send(g.mav.setup_signing_encode(3, 1, list(KEY), signing_timestamp(time.time())))
     assert g.node.counters["signing_key_installed"] == 1
-    g.node.feed(interval(g))  # unsigned now: refused
+    g.feed(interval(g))  # unsigned now: refused
     assert acks(g) == [] and g.node.counters["signature_rejected_unsigned"] == 1
     g.mav.signing.secret_key, g.mav.signing.sign_outgoing = KEY, True
     g.mav.signing.timestamp = signing_timestamp(time.time())
-    g.node.feed(interval(g))
+    g.feed(interval(g))
     assert [a.result for a in acks(g)] == [M.MAV_RESULT_ACCEPTED]
     other = os.urandom(32)  # an unsigned SETUP_SIGNING cannot replace the key
     g.mav.signing.sign_outgoing = False
     g.send(g.mav.setup_signing_encode(3, 1, list(other), signing_timestamp(time.time())))
-    assert g.node.counters["signing_key_installed"] == 1 and g.node.mav.signing.secret_key == KEY
+    assert g.node.counters["signing_key_installed"] == 1 and g.node.signing_key == KEY
