@@ -152,6 +152,14 @@ def instance_url(kind: str, instance: int) -> str:
     return f"udpin:127.0.0.1:{14540 + instance}"
 
 
+def gcs_urls(kind: str, instance: int) -> list[str]:
+    """The URLs a ground station attaches with beside the agent: ArduCopter's SERIAL1 and SERIAL2 ports,
+    PX4's ground-station link (every instance sends it to 14550)."""
+    if kind == ARDUCOPTER:
+        return [f"tcp:127.0.0.1:{5762 + 10 * instance}", f"tcp:127.0.0.1:{5763 + 10 * instance}"]
+    return ["udpin:127.0.0.1:14550"]
+
+
 def px4_socket(instance: int) -> Path:
     """The PX4 server's socket of an instance (PX4 leaves it behind when it exits)."""
     return Path(f"/tmp/px4-sock-{instance}")

@@ -3,7 +3,8 @@ loopback (or the same cores in one process), and the run folder they leave.
 
 Run folder::
 
-    run.json            fleet, zenoh_endpoint, each vehicle's MAVLink URL, pids (written once the fleet is up)
+    run.json            fleet, zenoh_endpoint, each vehicle's MAVLink URL and ground-station URLs (gcs), pids
+                        (written once the fleet is up)
     scenario.toml       the scenario that ran (with the command line's overrides applied)
     agent_<id>.jsonl    each agent's log (etc_agent/records/agent_log.py)
     gate/               gate_events.jsonl and status.json
@@ -173,6 +174,7 @@ class Fleet:
         self.failures: list[str] = []
         self.endpoint = ""
         self.urls: dict[int, str] = {}
+        self.gcs: dict[int, list[str]] = {}  # each vehicle's ground-station links, where known
         self.autopilots: dict[int, autopilot_sitl.SitlProcess] = {}
         self.restarts: list[dict] = []
         self.mission: MissionAnnouncement | None = None
@@ -312,6 +314,7 @@ class Fleet:
                 )
             for vid, child in vehicles.items():
                 self.urls[vid] = self.wait_line(child, "READY", 30.0)
+                self.gcs[vid] = self.wait_line(child, "GCS", 5.0).split()
         else:
             for v in sc.vehicles:
                 if not v.mavlink:
@@ -382,6 +385,7 @@ class Fleet:
             except autopilot_sitl.SitlError as exc:
                 raise FleetError(str(exc)) from None
             self.urls[vid] = sp.spec.url
+            self.gcs[vid] = autopilot_sitl.gcs_urls(kind, sp.instance.instance)
 
     def issue_credentials(self) -> None:
         """Secure: the fleet's certificates in ``tls/`` and a signing key per bundled vehicle in
@@ -421,7 +425,10 @@ class Fleet:
             "secure": self.opts.secure,
             "tls": {cn: str(f.certificate) for cn, f in self.tls.items()},
             "mavlink_signing": sorted(self.signing_keys),
-            "vehicles": [{"id": vid, "mavlink": url} for vid, url in sorted(self.urls.items())],
+            "vehicles": [
+                {"id": vid, "mavlink": url, "gcs": self.gcs.get(vid, [])}
+                for vid, url in sorted(self.urls.items())
+            ],
             "autopilots": [
                 {
                     "id": vid,

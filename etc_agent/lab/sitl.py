@@ -50,6 +50,7 @@ class SitlProcess:
     child: Child
     port: int
     args: list[str]
+    gcs: list[str]  # its ground-station links (pymavlink URLs)
 
     @property
     def proc(self) -> subprocess.Popen:
@@ -64,14 +65,16 @@ class SitlProcess:
 
 @contextlib.contextmanager
 def sitl_process(*extra: str, tmp: Path | None = None) -> Iterator[SitlProcess]:
-    """Start ``sitl-vehicle --port 0 ...extra`` (output in ``tmp`` or a fresh temporary folder), wait for
-    READY, yield; ended by pid at the end."""
-    args = [*SITL, "--port", "0", *extra]
+    """Start ``sitl-vehicle --port 0 --udp none ...extra`` (every port a free one, no UDP ground-station
+    link unless ``extra`` asks for one: many of them at once send nothing to 14550; output in ``tmp`` or a
+    fresh temporary folder), wait for READY, yield; ended by pid at the end."""
+    args = [*SITL, "--port", "0", "--udp", "none", *extra]
     log = Path(tmp or tempfile.mkdtemp(prefix="sitl-")) / "sitl_vehicle.log"
     with running("sitl-vehicle", args, log) as (child, where):
         if not where.startswith("tcp:127.0.0.1:"):
             raise RuntimeError(f"sitl-vehicle did not start: READY {where!r}")
-        yield SitlProcess(child, int(where.rsplit(":", 1)[1]), args)
+        gcs = child.wait_line("GCS", 1.0).split()
+        yield SitlProcess(child, int(where.rsplit(":", 1)[1]), args, gcs)
 
 
 @contextlib.contextmanager

@@ -2,18 +2,26 @@
 
     sitl-vehicle --instance I [--personality ardupilot|px4] [--speedup K] [--epoch WALL_S]
                  [--home LAT,LON,ALT | --home-enu E,N,U --origin LAT,LON,ALT | --scenario FILE --id N]
-                 [--port P] [--udp PORT] [--sysid S] [--ekf-delay S] [--tlog PATH] [--status PATH]
+                 [--port P] [--gcs-ports P1,P2|none] [--udp PORT|none] [--udp-bind PORT] [--sysid S]
+                 [--client-buffer BYTES] [--max-clients N] [--ekf-delay S] [--tlog PATH] [--status PATH]
                  [--signing-key-file PATH]
 
-TCP server on 127.0.0.1:5760+10*I (``--port`` overrides; 0 picks a free port).  Prints
-``READY tcp:127.0.0.1:PORT`` once listening, and at exit one ``EXIT {...}`` JSON line with the achieved
-real-time factor and the counters.  SIGTERM/SIGINT exit cleanly (tlog flushed).
+MAVLink on 127.0.0.1 only, as ArduCopter SITL and PX4 SITL offer it (``sitl_vehicle.process.endpoint``):
+TCP 5760+10*I for the agent (``--port`` overrides; 0 picks a free port), TCP ``--gcs-ports`` for ground
+stations (default port+2 and port+3, ArduCopter SITL's 5762 and 5763+10*I; free ones with ``--port 0``),
+each its own channel with its own stream rates, and several clients on each.  The PX4 personality also
+sends its ground-station link to udp 127.0.0.1:14550 (``--udp``; ``none`` turns it off) from udp
+18570+I (``--udp-bind``; a free port with ``--port 0``), as PX4 SITL does; ``--udp PORT`` gives the
+ArduPilot personality one too.  Prints ``GCS <url> ...`` (the ground-station links, pymavlink URLs),
+then ``READY tcp:127.0.0.1:PORT`` once listening, and at exit one ``EXIT {...}`` JSON line with the
+achieved real-time factor and the counters.  SIGTERM/SIGINT exit cleanly (tlog flushed).
 
 With ``--scenario``: home = the vehicle's trajectory start + initial_offset, projected to the ground
 (ENU z = 0) and converted with the scenario origin; system id = the vehicle id; wind from the scenario.
 
-With ``--signing-key-file`` (32 bytes, raw or 64 hex digits): MAVLink 2 signing; unsigned or wrongly
-signed commands are ignored and counted (``rejected_commands``, ``signature_rejected`` in the counters).
+With ``--signing-key-file`` (32 bytes, raw or 64 hex digits): MAVLink 2 signing on every link; unsigned
+or wrongly signed commands from any client are ignored and counted (``rejected_commands``,
+``signature_rejected`` in the counters).
 """
 
 from __future__ import annotations
@@ -38,12 +46,39 @@ from sitl_vehicle.autopilot.flight_models import (
     flight_model,
     param_table,
 )
-from sitl_vehicle.autopilot.mavlink_node import MavlinkNode
+from sitl_vehicle.autopilot.mavlink_node import OUTBUF_LIMIT, MavlinkNode
 from sitl_vehicle.autopilot.personality import Personality
 from sitl_vehicle.autopilot.state_machine import Autopilot, AutopilotConfig, FlightStack
 from sitl_vehicle.autopilot.telemetry import Home
 from sitl_vehicle.dynamics.wind import WindModel
 from sitl_vehicle.process.endpoint import Endpoint, EndpointConfig
+
+PX4_GCS_UDP = 14550  # QGroundControl's port, where PX4 SITL sends its ground-station link
+
+
+UNSET = object()  # a flag not given (argparse applies no type to a non-string default)
+
+
+def port_list(text: str) -> tuple[int, ...]:
+    """Comma-separated port numbers 0..65535, or ``none`` (no port)."""
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        ports = tuple(int(p) for p in text.split(","))
+    except ValueError:
+        ports = (-1,)
+    if not all(0 <= p <= 65535 for p in ports):
+        raise argparse.ArgumentTypeError(f"expected port numbers 0..65535 or none, got {text!r}")
+    return ports
+
+
+def port_or_none(text: str) -> int | None:
+    """One port number 0..65535, or ``none``."""
+    ports = port_list(text)
+    if len(ports) > 1:
+        raise argparse.ArgumentTypeError(f"expected one port number or none, got {text!r}")
+    return ports[0] if ports else None
+
 
 DEFAULT_HOMES = {"ardupilot": (-35.363261, 149.165230, 584.0), "px4": (47.397742, 8.545594, 488.0)}
 
@@ -60,9 +95,39 @@ def build_parser() -> argparse.ArgumentParser:
         " PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*; px4)",
     )
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
-    p.add_argument("--udp", type=int, default=None, metavar="PORT", help="also send to udp 127.0.0.1:PORT")
+    p.add_argument(
+        "--gcs-ports",
+        type=port_list,
+        default=None,
+        metavar="P1,P2|none",
+        help="ground-station TCP ports (default port+2,port+3: 5762,5763+10*I; free ones with --port 0)",
+    )
+    p.add_argument(
+        "--udp",
+        type=port_or_none,
+        default=UNSET,
+        metavar="PORT|none",
+        help=f"ground-station link to udp 127.0.0.1:PORT (px4 default {PX4_GCS_UDP}; ardupilot none)",
+    )
+    p.add_argument(
+        "--udp-bind",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="its local udp port (default 18570+I as PX4 SITL; a free one with --port 0)",
+    )
     p.add_argument(
         "--sysid", type=int, default=None, help="MAVLink system id (default I+1 or the scenario id)"
+    )
+    p.add_argument(
+        "--client-buffer",
+        type=int,
+        default=OUTBUF_LIMIT,
+        metavar="BYTES",
+        help="output queued per TCP client that does not read before the rest is dropped (default 1 MiB)",
+    )
+    p.add_argument(
+        "--max-clients", type=int, default=8, help="TCP clients at once, all ports together (default 8)"
     )
     p.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
     p.add_argument("--epoch", type=float, default=None, help="wall time (time.time()) of mission time 0")
@@ -135,6 +200,16 @@ def main(argv: list[str] | None = None) -> int:
         if not (math.isfinite(args.ekf_delay) and args.ekf_delay >= 0.0):
             raise ValueError(f"--ekf-delay must be >= 0, got {args.ekf_delay}")
         port = args.port if args.port is not None else 5760 + 10 * args.instance
+        free = port == 0  # every port it binds is a free one
+        gcs_ports = args.gcs_ports if args.gcs_ports is not None else (0, 0) if free else (port + 2, port + 3)
+        if not all(0 <= p <= 65535 for p in (port, *gcs_ports)):
+            raise ValueError(f"TCP ports out of range: {port}, {gcs_ports}")
+        udp_port = args.udp
+        if udp_port is UNSET:
+            udp_port = PX4_GCS_UDP if args.personality == "px4" else None
+        if args.udp_bind is not None and not 0 <= args.udp_bind <= 65535:
+            raise ValueError(f"--udp-bind must be a port 0..65535, got {args.udp_bind}")
+        udp_bind = args.udp_bind if args.udp_bind is not None else 0 if free else 18570 + args.instance
         personality = Personality(args.personality)
         model = flight_model(args.position_control, personality.name)
         params = param_table(model, personality.name, sysid)
@@ -146,7 +221,11 @@ def main(argv: list[str] | None = None) -> int:
         node.on_param_set = lambda _name: apply_params(vehicle, model, params)
         cfg = EndpointConfig(
             port=port,
-            udp_port=args.udp,
+            gcs_ports=gcs_ports,
+            udp_port=udp_port,
+            udp_bind=udp_bind,
+            max_clients=args.max_clients,
+            client_buffer=args.client_buffer,
             speedup=args.speedup,
             epoch=args.epoch,
             epoch_file=args.epoch_file,
@@ -164,6 +243,7 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    print(" ".join(["GCS", *endpoint.gcs_urls()]), flush=True)
     print(f"READY tcp:127.0.0.1:{endpoint.port}", flush=True)
     wall0, cpu0 = time.time(), time.process_time()
     try:

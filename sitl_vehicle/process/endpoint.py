@@ -1,9 +1,25 @@
 """The SITL vehicle's MAVLink endpoint: the socket and clock shell around one protocol node
-(:class:`sitl_vehicle.autopilot.state_machine.mavlink_node.MavlinkNode`).
+(:class:`sitl_vehicle.autopilot.mavlink_node.MavlinkNode`).
 
-``Endpoint`` (the shell): TCP server on 127.0.0.1 (one client at a time, the next one is accepted after a
-disconnect), optional UDP peer on 127.0.0.1, the fixed-step simulation loop paced by the mission clock
-(``select`` with a timeout between frames), tlog, periodic JSON status, real-time-factor reports.
+``Endpoint`` (the shell), every socket on 127.0.0.1:
+
+* TCP ports, each one MAVLink channel of the node as a serial port is on ArduCopter SITL: the main port
+  (5760 + 10 I, the agent's: SERIAL0) and the ground-station ports (``gcs_ports``, 5762 and 5763 + 10 I:
+  SERIAL1 and SERIAL2).  The first client of a port takes the port's channel, whose stream rates outlive
+  its clients (a client that reconnects finds the rates it set); a client that comes while the channel
+  is taken gets a channel of its own for as long as it stays (ArduPilot would not accept it), so it can
+  never change the first one's streams.  At most ``max_clients`` clients in all; one more is closed at
+  once and counted (``tcp_refused_full``).  The main port's channel is fed even without a client (its
+  output goes to the tlog), another port's only while a client holds it.
+* Output to a client is queued up to ``client_buffer`` bytes (default ``OUTBUF_LIMIT``) and written as
+  the socket takes it; what does not fit is dropped and counted (``tx_dropped_slow_client``), so a client
+  that stops reading costs the loop nothing; a client whose socket fails is dropped.
+* The UDP ground-station link (``udp_port``): bound to ``udp_bind``, it sends its channel to
+  127.0.0.1:``udp_port`` (PX4 SITL: from 18570 + I to 14550, QGroundControl's port) and takes what
+  comes back on its socket.
+* The fixed-step simulation loop paced by the mission clock (``select`` with a timeout between frames),
+  the tlog (every message received on any link, and what the main port's channel sent), periodic JSON
+  status, real-time-factor reports.
 """
 
 from __future__ import annotations
@@ -17,12 +33,13 @@ import select
 import socket
 import struct
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from sitl_vehicle.autopilot.mavlink_node import OUTBUF_LIMIT, MavlinkNode
 
 log = logging.getLogger(__name__)
+LOOPBACK = "127.0.0.1"
 
 
 @dataclass
@@ -30,7 +47,11 @@ class EndpointConfig:
     """Shell settings: sockets, pacing, files."""
 
     port: int = 5760
-    udp_port: int | None = None
+    gcs_ports: tuple[int, ...] = ()  # further TCP ports (0: any free one)
+    udp_port: int | None = None  # the UDP ground-station link's destination port
+    udp_bind: int = 0  # its local port (0: any free one)
+    max_clients: int = 8
+    client_buffer: int = OUTBUF_LIMIT  # bytes queued per TCP client before further output is dropped
     speedup: float = 1.0
     epoch: float | None = None  # wall seconds of mission time 0 (network.clock.MissionClock)
     epoch_file: str | None = None  # a file the launcher writes the epoch into once it announces the start
@@ -51,36 +72,86 @@ class _RateMeter:
         return (sim - self.sim0) / dw if dw > 0 else 0.0
 
 
+@dataclass(eq=False)
+class _Listener:
+    """A TCP port and its channel (the node's link)."""
+
+    sock: socket.socket
+    port: int
+    channel: int
+    main: bool
+    holder: _Client | None = None  # the client on the port's channel
+
+
+@dataclass(eq=False)
+class _Client:
+    sock: socket.socket
+    link: int
+    listener: _Listener
+    pending: bytearray = field(default_factory=bytearray)
+    open: bool = True
+
+
+def _tcp_listener(port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((LOOPBACK, port))
+        sock.listen(4)
+        sock.setblocking(False)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 class Endpoint:
-    """Sockets, pacing and files around one ``MavlinkNode``."""
+    """Sockets, pacing and files around one ``MavlinkNode`` (module docstring)."""
 
     def __init__(self, node: MavlinkNode, cfg: EndpointConfig) -> None:
         if not (cfg.speedup > 0 and math.isfinite(cfg.speedup)):
             raise ValueError(f"speedup must be > 0, got {cfg.speedup!r}")
         if not (cfg.frame_hz > 0 and math.isfinite(cfg.frame_hz)):
             raise ValueError(f"frame rate must be > 0, got {cfg.frame_hz!r}")
+        if cfg.client_buffer < 1 or cfg.max_clients < 1:
+            got = f"{cfg.client_buffer}, {cfg.max_clients}"
+            raise ValueError(f"client buffer and max clients must be >= 1, got {got}")
         self.node = node
         self.cfg = cfg
         self.stop = False
-        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.listener.bind(("127.0.0.1", cfg.port))
-        self.listener.listen(1)
-        self.listener.setblocking(False)
-        self.port = self.listener.getsockname()[1]
-        self.client: socket.socket | None = None
-        self.pending = bytearray()
+        self.listeners: list[_Listener] = []
+        self.clients: list[_Client] = []
+        self._by_link: dict[int, _Client] = {}
         self.udp: socket.socket | None = None
-        if cfg.udp_port is not None:
-            self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.udp.bind(("127.0.0.1", 0))
-            self.udp.setblocking(False)
-        self.tlog = open(cfg.tlog, "wb") if cfg.tlog else None  # noqa: SIM115 - closed in close()
+        self.udp_link: int | None = None
+        self.tlog = None
+        try:
+            for i, port in enumerate((cfg.port, *cfg.gcs_ports)):
+                sock = _tcp_listener(port)
+                channel = node.open_link(ground_station=i > 0)
+                node.set_producing(channel, i == 0)
+                self.listeners.append(_Listener(sock, sock.getsockname()[1], channel, i == 0))
+            if cfg.udp_port is not None:
+                self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.udp.bind((LOOPBACK, cfg.udp_bind))
+                self.udp.setblocking(False)
+                self.udp_link = node.open_link(ground_station=True)
+            self.tlog = open(cfg.tlog, "wb") if cfg.tlog else None  # noqa: SIM115 - closed in close()
+        except OSError:
+            self.close_sockets()
+            raise
+        self.port = self.listeners[0].port
         self.wall_start = time.time()
         self.epoch_known = cfg.epoch is not None
         self.adopt_epoch(cfg.epoch if cfg.epoch is not None else self.wall_start)
         self.meter = _RateMeter(self.wall_start, 0.0)
-        self.clients_served = 0
+
+    def gcs_urls(self) -> list[str]:
+        """The ground-station links as a GCS names them (pymavlink / MAVProxy URLs)."""
+        urls = [f"tcp:{LOOPBACK}:{lst.port}" for lst in self.listeners[1:]]
+        if self.udp is not None:
+            urls.append(f"udpin:{LOOPBACK}:{self.cfg.udp_port}")
+        return urls
 
     # ------------------------------------------------------------------------------------ helpers
     def adopt_epoch(self, epoch: float) -> None:
@@ -124,89 +195,128 @@ class Endpoint:
         if node.received:
             self._log(node.received)
             node.received = []
-        chunks = node.take_output()
-        if not chunks:
+        out = node.take_output()
+        if not out:
             return
-        self._log(chunks)
-        data = b"".join(chunks)
-        if self.udp is not None:
-            try:
-                self.udp.sendto(data, ("127.0.0.1", self.cfg.udp_port))
-            except OSError:
-                node.count("udp_send_errors")
-        if self.client is None:
-            return
-        if len(self.pending) + len(data) > OUTBUF_LIMIT:
-            node.count("tx_dropped_slow_client")
-        else:
-            self.pending += data
-        self._flush_client()
+        self._log(out.get(self.listeners[0].channel, []))
+        for lid, chunks in out.items():
+            data = b"".join(chunks)
+            if lid == self.udp_link:
+                try:
+                    self.udp.sendto(data, (LOOPBACK, self.cfg.udp_port))
+                except OSError:  # nobody listening (ICMP port unreachable), or a full socket buffer
+                    node.count("udp_send_errors")
+                continue
+            c = self._by_link.get(lid)
+            if c is None:
+                continue  # the main channel without a client: for the tlog only
+            if len(c.pending) + len(data) > self.cfg.client_buffer:
+                node.count("tx_dropped_slow_client")
+            else:
+                c.pending += data
+            self._flush(c)
 
-    def _flush_client(self) -> None:
-        if self.client is None or not self.pending:
+    def _flush(self, c: _Client) -> None:
+        if not (c.open and c.pending):
             return
         try:
-            n = self.client.send(self.pending)
-            del self.pending[:n]
+            n = c.sock.send(c.pending)
+            del c.pending[:n]
         except (BlockingIOError, InterruptedError):
             pass
         except OSError:
-            self._drop_client()
+            self._drop(c)
 
-    def _accept(self) -> None:
+    def _accept(self, lst: _Listener) -> None:
         try:
-            conn, _ = self.listener.accept()
+            conn, _ = lst.sock.accept()
         except (BlockingIOError, InterruptedError):
+            return
+        except OSError:  # out of file descriptors, ...
+            self.node.count("tcp_accept_errors")
+            return
+        node = self.node
+        if len(self.clients) >= self.cfg.max_clients:
+            conn.close()
+            node.count("tcp_refused_full")
             return
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        self.client = conn
-        self.pending.clear()
-        self.clients_served += 1
-        self.node.count("tcp_connects")
+        if lst.holder is None:
+            link = lst.channel
+            node.reset_input(link)
+            node.set_producing(link, True)
+        else:
+            link = node.open_link(ground_station=not lst.main)
+        c = _Client(conn, link, lst)
+        if lst.holder is None:
+            lst.holder = c
+        self.clients.append(c)
+        self._by_link[link] = c
+        node.count("tcp_connects")
 
-    def _drop_client(self) -> None:
-        if self.client is not None:
-            with contextlib.suppress(OSError):
-                self.client.close()
-        self.client = None
-        self.pending.clear()
+    def _drop(self, c: _Client) -> None:
+        if not c.open:
+            return
+        c.open = False
+        with contextlib.suppress(OSError):
+            c.sock.close()
+        self.clients.remove(c)
+        del self._by_link[c.link]
+        lst = c.listener
+        if lst.holder is c:
+            lst.holder = None
+            self.node.set_producing(c.link, lst.main)
+        else:
+            self.node.close_link(c.link)
         self.node.count("tcp_disconnects")
 
-    def _read(self, sock: socket.socket) -> None:
+    def _read(self, c: _Client) -> None:
+        if not c.open:
+            return
         try:
-            if sock is self.udp:
-                data, _ = sock.recvfrom(65536)
-            else:
-                data = sock.recv(65536)
+            data = c.sock.recv(65536)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
             data = b""
         if not data:
-            if sock is self.client:
-                self._drop_client()
+            self._drop(c)
             return
         self.node.count("rx_bytes", len(data))
-        self.node.feed(data)
+        self.node.feed(c.link, data)
+
+    def _read_udp(self) -> None:
+        try:
+            data, _ = self.udp.recvfrom(65536)
+        except OSError:  # nothing there, or the error of an earlier send to a closed port
+            return
+        self.node.count("rx_bytes", len(data))
+        self.node.feed(self.udp_link, data)
 
     def poll(self, timeout: float) -> None:
         """Wait up to ``timeout`` wall seconds for input and handle it."""
-        readers: list[socket.socket] = [self.client if self.client is not None else self.listener]
+        readers: list[socket.socket] = [lst.sock for lst in self.listeners]
+        readers += [c.sock for c in self.clients]
         if self.udp is not None:
             readers.append(self.udp)
-        writers = [self.client] if self.client is not None and self.pending else []
+        writers = [c.sock for c in self.clients if c.pending]
         try:
             r, w, _ = select.select(readers, writers, [], max(timeout, 0.0))
         except InterruptedError:
             return
-        for s in r:
-            if s is self.listener:
-                self._accept()
-            else:
-                self._read(s)
-        if w:
-            self._flush_client()
+        ready = set(r)
+        for lst in self.listeners:
+            if lst.sock in ready:
+                self._accept(lst)
+        for c in list(self.clients):
+            if c.sock in ready:
+                self._read(c)
+        if self.udp is not None and self.udp in ready:
+            self._read_udp()
+        for c in list(self.clients):
+            if c.sock in w:
+                self._flush(c)
         self._write_out()
 
     # ---------------------------------------------------------------------------------------- loop
@@ -261,7 +371,11 @@ class Endpoint:
             "estimator_ready": ap.estimator_ready,
             "position_ned": [float(x) for x in v.position_ned],
             "landed": bool(v.landed),
-            "client_connected": self.client is not None,
+            "gcs": self.gcs_urls(),
+            "clients": [
+                {"port": c.listener.port, "own_channel": c.listener.holder is not c, "queued": len(c.pending)}
+                for c in self.clients
+            ],
             "counters": {**self.node.counters, **ap.counters},
             "config": asdict(self.cfg),
         }
@@ -277,13 +391,17 @@ class Endpoint:
         except OSError as exc:
             log.warning("cannot write status %s: %s", self.cfg.status, exc)
 
-    def close(self) -> None:
-        self.write_status()
-        if self.client is not None:
-            self._drop_client()
-        self.listener.close()
+    def close_sockets(self) -> None:
+        for c in list(self.clients):
+            self._drop(c)
+        for lst in self.listeners:
+            lst.sock.close()
         if self.udp is not None:
             self.udp.close()
+
+    def close(self) -> None:
+        self.write_status()
+        self.close_sockets()
         if self.tlog is not None:
             self.tlog.flush()
             self.tlog.close()

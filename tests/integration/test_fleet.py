@@ -54,6 +54,9 @@ def test_the_run_folder_holds_logs_tlogs_and_run_json(process_run):
     assert info["zenoh_endpoint"].startswith("tcp/127.0.0.1:")
     assert [v["id"] for v in info["vehicles"]] == [1, 2, 3, 4, 5]
     assert all(v["mavlink"].startswith("tcp:127.0.0.1:") for v in info["vehicles"])
+    for v in info["vehicles"]:  # each bundled vehicle's two ground-station ports beside the agent's
+        assert len(v["gcs"]) == 2 and all(u.startswith("tcp:127.0.0.1:") for u in v["gcs"]), v
+        assert v["mavlink"] not in v["gcs"]
     for vid in range(1, 6):
         assert (run / f"agent_{vid}.jsonl").stat().st_size > 10_000
         assert (run / f"vehicle_{vid}.tlog").stat().st_size > 10_000

@@ -153,6 +153,11 @@ def test_ports_of_an_instance():
     assert ap.instance_ports(ap.PX4, 3) == ((), (14543, 14583, 18573, 14283, 13033, 19453))
 
 
+def test_ground_station_urls_of_an_instance():
+    assert ap.gcs_urls(ap.ARDUCOPTER, 2) == ["tcp:127.0.0.1:5782", "tcp:127.0.0.1:5783"]
+    assert ap.gcs_urls(ap.PX4, 3) == ["udpin:127.0.0.1:14550"]
+
+
 PROC_TCP = """\
   sl  local_address rem_address   st tx_queue rx_queue tr tm->when retrnsmt   uid  timeout inode
    0: 0100007F:1680 00000000:0000 0A 00000000:00000000 00:00000000 00000000     0        0 1 1 0
