@@ -12,8 +12,10 @@
   once and counted (``tcp_refused_full``).  The main port's channel is fed even without a client (its
   output goes to the tlog), another port's only while a client holds it.
 * Output to a client is queued up to ``client_buffer`` bytes (default ``OUTBUF_LIMIT``) and written as
-  the socket takes it; what does not fit is dropped and counted (``tx_dropped_slow_client``), so a client
-  that stops reading costs the loop nothing; a client whose socket fails is dropped.
+  the socket takes it (its kernel send buffer set to the same size, rather than Linux's autotuned up to
+  4 MB); what does not fit is dropped and counted (``tx_dropped_slow_client``), so a client that stops
+  reading costs the loop nothing and holds a bounded amount of memory; a client whose socket fails is
+  dropped.
 * The UDP ground-station link (``udp_port``): bound to ``udp_bind``, it sends its channel to
   127.0.0.1:``udp_port`` (PX4 SITL: from 18570 + I to 14550, QGroundControl's port) and takes what
   comes back on its socket.
@@ -242,6 +244,7 @@ class Endpoint:
             return
         conn.setblocking(False)
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, self.cfg.client_buffer)  # no 4 MB autotuning
         if lst.holder is None:
             link = lst.channel
             node.reset_input(link)

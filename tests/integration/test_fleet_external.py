@@ -34,6 +34,8 @@ def px4_vehicles(tmp_path):
                 "2",
                 "--ekf-delay",
                 "2",
+                "--udp",  # five at once: no ground-station link to 14550
+                "none",
             ]
             children.append(start_child(f"vehicle_{v.id}", cmd, tmp_path / f"sitl_{v.id}.log"))
         yield [c.wait_line("READY", 30.0) for c in children]
