@@ -1,11 +1,16 @@
-"""CPU share of one ``sitl-vehicle`` process at speedup 1 with 50 Hz telemetry, hovering in GUIDED.
+"""CPU share of one ``sitl-vehicle`` process at speedup 1 with 50 Hz telemetry, hovering in GUIDED, with the
+agent's link alone and with a ground station attached beside it, side by side.
 
     python bench/sitl_cpu.py [--seconds 20] [--personality ardupilot|px4] [--speedup 1]
 
-Starts the process, connects a pymavlink client, asks for LOCAL_POSITION_NED, ATTITUDE and
-GLOBAL_POSITION_INT at 50 Hz (simulated time), arms, takes off to 5 m, streams pos+vel setpoints at
-50 Hz, and reads the process's CPU time from /proc over the measured window.  Prints the figures (the real
-ArduCopter SITL uses about 5% of a core at speedup 1); the vehicle reports its real-time factor at exit.
+Starts the process (no UDP ground-station link), connects a pymavlink client as the agent, asks for
+LOCAL_POSITION_NED, ATTITUDE and GLOBAL_POSITION_INT at 50 Hz (simulated time), arms, takes off to 5 m,
+streams pos+vel setpoints at 50 Hz, and reads the process's CPU time from /proc over the measured window.
+Then a second client attaches on the first ground-station port (on the ArduPilot personality it asks for
+every stream group at 4 Hz as MAVProxy does; on the PX4 personality that port streams what PX4 SITL's GCS
+link does, unasked, as QGroundControl takes it) and reads everything while the same window is measured
+again.  Prints both (the real ArduCopter SITL uses about 5% of a core at
+speedup 1); the vehicle reports its real-time factor at exit.
 """
 
 from __future__ import annotations
@@ -21,18 +26,41 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 from etc_agent.fleet.child import cpu_seconds  # noqa: E402
-from etc_agent.lab.sitl import command, connect, retry_command, send_hold, sitl_process  # noqa: E402
+from etc_agent.lab.sitl import command, connect, mavutil, retry_command, send_hold, sitl_process  # noqa: E402
 
 M = mavlink
 CUSTOM = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 
 
+def drain(m) -> None:
+    while m.recv_match(blocking=False) is not None:
+        pass
+
+
+def measure(s, agent, speedup: float, seconds: float, others: list) -> tuple[float, float, list[float]]:
+    """(agent's messages/s, the process's CPU share, each other client's messages/s) over ``seconds``."""
+    received, got = 0, [0] * len(others)
+    cpu0, wall0 = cpu_seconds(s.proc.pid), time.time()
+    next_sp = wall0
+    while time.time() - wall0 < seconds:
+        if time.time() >= next_sp:
+            next_sp += 0.02 / speedup
+            send_hold(agent)
+        if agent.recv_match(blocking=True, timeout=0.005) is not None:
+            received += 1
+        for i, o in enumerate(others):
+            while o.recv_match(blocking=False) is not None:
+                got[i] += 1
+    cpu1, wall1 = cpu_seconds(s.proc.pid), time.time()
+    wall = wall1 - wall0
+    return received / wall, (cpu1 - cpu0) / wall, [n / wall for n in got]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds")
+    ap.add_argument("--seconds", type=float, default=20.0, help="measured wall seconds, each window")
     ap.add_argument("--personality", choices=("ardupilot", "px4"), default="ardupilot")
     ap.add_argument("--speedup", type=float, default=1.0)
-    ap.add_argument("--frame-hz", type=float, default=None, help="passed to sitl-vehicle")
     args = ap.parse_args()
     with sitl_process(
         "--personality", args.personality, "--speedup", str(args.speedup), "--ekf-delay", "0.5"
@@ -55,24 +83,22 @@ def main() -> None:
                 send_hold(m)
                 time.sleep(0.05)
             command(m, M.MAV_CMD_DO_SET_MODE, CUSTOM, 6, 0)  # PX4 main mode 6: OFFBOARD
-        while m.recv_match(blocking=False) is not None:
-            pass  # drop what queued up during the takeoff
-        received = 0
-        cpu0, wall0 = cpu_seconds(s.proc.pid), time.time()
-        next_sp = wall0
-        while time.time() - wall0 < args.seconds:
-            if time.time() >= next_sp:
-                next_sp += 0.02 / args.speedup
-                send_hold(m)
-            if m.recv_match(blocking=True, timeout=0.005) is not None:
-                received += 1
-        cpu1, wall1 = cpu_seconds(s.proc.pid), time.time()
+        drain(m)  # what queued up during the takeoff
+        alone = measure(s, m, args.speedup, args.seconds, [])
+        gcs = mavutil.mavlink_connection(s.gcs[0], source_system=254)
+        gcs.wait_heartbeat(timeout=10.0)
+        if args.personality == "ardupilot":  # MAVProxy's request; QGroundControl takes PX4's defaults
+            gcs.mav.request_data_stream_send(gcs.target_system, 1, M.MAV_DATA_STREAM_ALL, 4, 1)
+        drain(m)  # what queued up while the ground station attached
+        beside = measure(s, m, args.speedup, args.seconds, [gcs])
+        gcs.close()
         m.close()
         summary = json.loads(s.exit_summary().strip().splitlines()[-1].removeprefix("EXIT "))
-    wall = wall1 - wall0
-    print(f"personality={args.personality} speedup={args.speedup} window={wall:.1f} s")
-    print(f"messages received by the client: {received / wall:.0f}/s (3 streams at 50 Hz + heartbeat)")
-    print(f"sitl-vehicle CPU share: {100.0 * (cpu1 - cpu0) / wall:.2f}% of one core")
+    print(f"personality={args.personality} speedup={args.speedup} window={args.seconds:.0f} s each")
+    print(f"{'':44s} {'agent alone':>12s} {'+ GCS':>12s}")
+    print(f"{'agent link: messages/s (3 x 50 Hz + heartbeat)':44s} {alone[0]:12.0f} {beside[0]:12.0f}")
+    print(f"{'ground-station link: messages/s':44s} {'-':>12s} {beside[2][0]:12.0f}")
+    print(f"{'sitl-vehicle CPU share, % of one core':44s} {100 * alone[1]:12.2f} {100 * beside[1]:12.2f}")
     print(f"achieved real-time factor (whole run): {summary['rtf']:.3f}")
 
 

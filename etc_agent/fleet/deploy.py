@@ -28,7 +28,7 @@ the router).  Format 1::
 
     [agent]                          # this host flies vehicle ``id``
     id = 3
-    mavlink = "serial:/dev/ttyACM0:921600"   # or udpin:127.0.0.1:14550, tcp:127.0.0.1:5760
+    mavlink = "serial:/dev/ttyACM0:921600"   # or udpin:127.0.0.1:14540, tcp:127.0.0.1:5760
     comm = "etc"                     # etc | periodic:HZ
     rate_hz = 50.0
     log_dir = "/var/log/etc-fleet"
