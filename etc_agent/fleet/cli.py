@@ -6,7 +6,8 @@ etc-fleet run SCENARIO [--speedup K] [--comm etc|periodic:HZ] [--inprocess] [--o
               [--personality ardupilot|px4] [--regulation K] [--threshold C1] [--margin S]
               [--refresh S] [--restart-agents] [--restart-gate] [--ready-timeout S]
               [--fleet-key-file PATH] [--feedforward pace|full|none]
-etc-fleet report DIR
+              [--view [--view-linger S]]
+etc-fleet report DIR [--view [--view-linger S]]
 etc-fleet status [--deploy FILE | --zenoh ENDPOINT --scenario FILE | --fleet NAME] [--json]
 etc-fleet start  [--deploy FILE | --zenoh ENDPOINT --scenario FILE] [--lead S] [--wait]
 etc-fleet host   DEPLOY.toml            (what this host's deployment file lists: agent, gate or both)
@@ -31,7 +32,7 @@ from pathlib import Path
 from etc_agent.coordination.setpoint_limits import FEEDFORWARD_MODES
 from etc_agent.coordination.trigger import parse_comm
 from etc_agent.fleet.operator_cli import add_operator_commands, run_operator
-from etc_agent.fleet.supervisor import VEHICLES, FleetOptions, autopilot_sitl, run_fleet
+from etc_agent.fleet.supervisor import VEHICLES, FleetOptions, autopilot_sitl, default_out, run_fleet
 from etc_agent.fleet.sweep import add_sweep_commands, run_command
 from network import diagnostics
 from network.auth import FleetSecret
@@ -121,6 +122,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
     rep.add_argument("dir", type=Path)
+    for sp, what in ((r, "the live 3-D view"), (rep, "a replay of the run")):
+        sp.add_argument("--view", action="store_true", help=f"serve {what} in the browser on 127.0.0.1")
+        sp.add_argument(
+            "--view-linger",
+            type=nonneg,
+            default=None,
+            metavar="S",
+            help="serve it S s after (default: Ctrl-C)",
+        )
     add_operator_commands(sub)
     add_sweep_commands(sub)
     h = sub.add_parser("host", help="run this host's part of a fleet deployed host by host")
@@ -135,6 +145,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     diagnostics.setup("fleet", f"etc-fleet {args.cmd}", getattr(args, "log_level", "info"))
     if args.cmd == "report":
+        if args.view:
+            from etc_agent.fleet.view import replay
+
+            return replay(args.dir, args.view_linger)
         from etc_agent.fleet.report import main as report_main
 
         return report_main([str(args.dir)])
@@ -192,11 +206,17 @@ def main(argv: list[str] | None = None) -> int:
         problem = autopilot_sitl.check_install(args.vehicles, install, args.arducopter_defaults)
         if problem is not None:
             ap.error(f"--vehicles {args.vehicles}: {problem}")
+    out = args.out or default_out(sc)
+    view = None
+    if args.view:
+        from etc_agent.fleet.view import LiveView
+
+        view = LiveView(out, args.view_linger)
     opts = FleetOptions(
         scenario=Path(args.scenario),
         speedup=args.speedup,
         comm=args.comm,
-        out=args.out,
+        out=out,
         inprocess=args.inprocess,
         vehicle_urls=urls,
         origin=args.origin,
@@ -219,7 +239,16 @@ def main(argv: list[str] | None = None) -> int:
         arducopter_defaults=args.arducopter_defaults,
         px4_dir=px4_dir,
         log_level=args.log_level,
+        run_info=view.run_info if view else {},
     )
+    try:
+        return _run_and_print(opts, view)
+    finally:
+        if view:
+            view.close()
+
+
+def _run_and_print(opts: FleetOptions, view) -> int:
     out, summary = run_fleet(opts)
     keys = (
         "arrival_s",
@@ -238,6 +267,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(json.dumps({k: summary.get(k) for k in keys}, indent=1))
     print(f"run folder: {out}")
+    if view:
+        view.hold()
     return 1 if summary.get("failures") else 0
 
 

@@ -48,7 +48,7 @@ import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import tomli_w
@@ -112,6 +112,7 @@ class FleetOptions:
     arducopter_bin: Path | None = None  # vehicles arducopter: the arducopter SITL binary
     arducopter_defaults: Path | None = None  # its parameter defaults (None: copter.parm beside the binary)
     px4_dir: Path | None = None  # vehicles px4: the folder holding bin/px4 and etc/
+    run_info: dict = field(default_factory=dict)  # more keys for run.json (the live view's ``view``)
 
     def __post_init__(self) -> None:
         if self.vehicles not in VEHICLES:
@@ -397,6 +398,7 @@ class Fleet:
             ],
             "pids": {c.name: c.pid for c in self.children},
             "launcher_pid": os.getpid(),
+            **self.opts.run_info,
         }
         (self.out / "run.json").write_text(json.dumps(info, indent=2))
 
@@ -607,12 +609,14 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
 
 def run_fleet(opts: FleetOptions) -> tuple[Path, dict]:
     out, summary = run_inprocess_folder(opts) if opts.inprocess else run_processes(opts)
-    if opts.figures:
-        try:
-            from etc_agent.fleet.report import write_figures
+    if opts.figures:  # the figures and recording.rrd, both drawn from the logs
+        from etc_agent.fleet.recording import write_recording
+        from etc_agent.fleet.report import write_figures
 
-            write_figures(out)
-        except Exception as exc:  # figures are a courtesy: the summary and the logs are the record
-            summary.setdefault("warnings", []).append(f"figures not written: {exc}")
-            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        for what, write in (("figures", write_figures), ("recording", write_recording)):
+            try:
+                write(out)
+            except Exception as exc:  # a courtesy: the summary and the logs are the record
+                summary.setdefault("warnings", []).append(f"{what} not written: {exc}")
+                (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return out, summary
