@@ -36,6 +36,9 @@ FLAGS = (
     "--disable-background-networking",
     "--disable-component-update",
     "--disable-sync",
+    # no name is looked up: the browser's own services and the page's outside links (the web viewer's
+    # usage reports, its examples list, update check and web font) fail at once, with no DNS query
+    "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1",
 )
 
 
@@ -58,12 +61,13 @@ def chromium_or_skip() -> str:
 class Browser:
     """One headless Chromium with one page; ``with Browser(exe) as b:``."""
 
-    def __init__(self, exe: str, width: int = 1600, height: int = 1000) -> None:
+    def __init__(self, exe: str, width: int = 1600, height: int = 1000, flags: tuple[str, ...] = ()) -> None:
         self.profile = tempfile.mkdtemp(prefix="etc-chromium-")
         self.proc = subprocess.Popen(
             [
                 exe,
                 *FLAGS,
+                *flags,
                 f"--user-data-dir={self.profile}",
                 "--remote-debugging-port=0",
                 f"--window-size={width},{height}",

@@ -47,6 +47,7 @@ from network.scenario import Scenario, load_scenario
 APP_ID = "etc_fleet"
 TIMELINE = "mission"  # a duration timeline: mission seconds
 RECORDING_FILE = "recording.rrd"
+BATCH_S = 1.0  # wall s the SDK gathers rows before it sends them as one chunk per entity
 STALE_WALL_S = 3.0  # wall s without a new tick after which a log is not waited for
 
 
@@ -100,8 +101,10 @@ def blueprint(live: bool) -> rrb.Blueprint:
 
 
 def new_stream(run: Path) -> rr.RecordingStream:
-    """A recording stream of a run (the run folder's name is its recording id)."""
-    return rr.RecordingStream(APP_ID, recording_id=Path(run).resolve().name)
+    """A recording stream of a run (the run folder's name is its recording id), sending its rows in
+    chunks of up to ``BATCH_S`` wall s: few large chunks are what a viewer takes in fastest."""
+    batches = rr.ChunkBatcherConfig(flush_tick=BATCH_S, flush_num_bytes=8 << 20, flush_num_rows=1 << 20)
+    return rr.RecordingStream(APP_ID, recording_id=Path(run).resolve().name, batcher_config=batches)
 
 
 def log_frame(rec: rr.RecordingStream) -> None:

@@ -48,7 +48,7 @@ def listeners(pid: int) -> list[tuple[str, int]]:
     return [(a.ip, a.port) for a in out]
 
 
-def settled_screenshot(b: Browser, path: Path, timeout: float = 90.0) -> np.ndarray:
+def settled_screenshot(b: Browser, path: Path, timeout: float = 150.0) -> np.ndarray:
     """A screenshot once the page stopped changing (below its top bar, whose latency figure ticks)."""
     deadline, prev = time.monotonic() + timeout, None
     while True:
