@@ -114,6 +114,12 @@ class VehicleSpec:
     initial_offset: np.ndarray
     mavlink: str | None = None
 
+    def ground_below_start(self) -> np.ndarray:
+        """ENU point on the ground (z = 0) below the vehicle's initial position (its trajectory start
+        plus its initial offset): where a vehicle with a home of its own takes off."""
+        start = np.asarray(self.control_points[0], dtype=float) + np.asarray(self.initial_offset, dtype=float)
+        return np.array([start[0], start[1], 0.0])
+
 
 @dataclass(frozen=True)
 class LimitsSpec:

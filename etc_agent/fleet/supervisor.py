@@ -248,10 +248,14 @@ class Fleet:
         except ChildError as exc:
             raise FleetError(str(exc)) from exc
 
-    def check_children(self, now: float | None = None) -> None:
-        """Record (or, with supervision during the mission, restart) every child that died."""
+    def check_children(self, now: float | None = None, done_ok: frozenset[str] = frozenset()) -> None:
+        """Record (or, with supervision during the mission, restart) every child that died; a child named
+        in ``done_ok`` that exited with code 0 has finished (one poll decides both: a child that exits
+        between two polls is not taken for a failure)."""
         for c in list(self.children):
             code = c.proc.poll()
+            if code == 0 and c.name in done_ok:
+                c.expected_exit = True
             if code is None or c.expected_exit or any(c.name in f for f in self.failures):
                 continue
             if now is not None and now < self.sc.t_f and self.restart(c, code, now):
@@ -500,14 +504,11 @@ class Fleet:
             clock = m.clock()
             wall0 = time.time()
             t_end = sc.t_f + o.margin
-            names = {f"agent_{vid}" for vid in sc.ids}  # the current life of each agent
+            names = frozenset(f"agent_{vid}" for vid in sc.ids)  # the current life of each agent
             next_print = 0.0
             while any(c.proc.poll() is None for c in self.children if c.name in names):
                 time.sleep(0.05)
-                for c in self.children:
-                    if c.name in names and c.proc.poll() == 0:
-                        c.expected_exit = True
-                self.check_children(clock.now())
+                self.check_children(clock.now(), done_ok=names)
                 if self.failures:
                     reason = "; ".join(self.failures)[:200]  # the announcement carries at most 200
                     mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))

@@ -173,8 +173,7 @@ def _resolve(args: argparse.Namespace) -> tuple[Home, int, WindModel | None]:
             raise ValueError("--scenario needs --id N")
         sc = load_scenario(args.scenario)
         spec = sc.vehicle(args.id)
-        start = np.asarray(spec.control_points[0], dtype=float) + np.asarray(spec.initial_offset, dtype=float)
-        lat, lon, alt = enu_to_geodetic(np.array([start[0], start[1], 0.0]), sc.origin)
+        lat, lon, alt = enu_to_geodetic(spec.ground_below_start(), sc.origin)
         wind_model = WindModel.from_spec(sc.wind_for(args.id))
         wind = None if wind_model.calm else wind_model
         if args.sysid is None:

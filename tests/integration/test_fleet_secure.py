@@ -20,7 +20,7 @@ pytestmark = pytest.mark.integration
 def test_the_paper_mission_flies_the_same_under_secure(tmp_path):
     out = tmp_path / "secure"
     quiet = {"figures": False, "progress": False}
-    _, s = run_fleet(FleetOptions(PAPER, speedup=2.0, out=out, secure=True, **quiet))
+    _, s = run_fleet(FleetOptions(PAPER, speedup=4.0, out=out, secure=True, **quiet))
     _, ref = run_fleet(FleetOptions(PAPER, inprocess=True, out=tmp_path / "ip", **quiet))
     assert s["failures"] == [], s["failures"]
     assert s["acl_refused"] == {} and s["rejected_packets"] == 0  # every process kept to its own keys
