@@ -106,6 +106,9 @@ class GuidedPositionControl:
     def __init__(self, params: PscParams | None = None, gravity: float = 9.80665) -> None:
         self.params = params or PscParams()
         self.gravity = gravity
+        self._filters_dt: float | None = None
+        self._filters_params: PscParams | None = None
+        self._filters_k = (1.0, 1.0, 1.0)
         self.lean_limited = False
         self.reset()
 
@@ -134,6 +137,19 @@ class GuidedPositionControl:
         pt[0], pt[1], pt[2] = p[0], p[1], min(pt[2], p[2])
         vt[0], vt[1], vt[2] = 0.0, 0.0, min(vt[2], 0.0)
         at[0], at[1], at[2] = 0.0, 0.0, min(at[2], 0.0)
+
+    def _filters(self, dt: float) -> tuple[float, float, float]:
+        """The low-pass coefficients (FLTE, FLTD, ACCZ_FLTE) at step ``dt``, kept until ``dt`` or the
+        parameters change (the outer step is fixed: computed once, not three exponentials a step)."""
+        if dt != self._filters_dt or self.params is not self._filters_params:
+            q = self.params
+            self._filters_dt, self._filters_params = dt, q
+            self._filters_k = (
+                _lowpass(dt, q.vel_xy_filt_hz),
+                _lowpass(dt, q.vel_xy_filt_d_hz),
+                _lowpass(dt, q.acc_z_filt_hz),
+            )
+        return self._filters_k
 
     def _engage(self, p: tuple, v: tuple) -> None:
         self.engaged = True
@@ -210,7 +226,7 @@ class GuidedPositionControl:
         vrz = vt[2] + sqrt_ctrl(pt[2] - p[2], q.pos_z_p, q.accel_z)
         vrz = max(-q.speed_up, min(q.speed_down, vrz))
         # 3. velocity PID (filtered error and derivative)
-        ke, kd = _lowpass(dt, q.vel_xy_filt_hz), _lowpass(dt, q.vel_xy_filt_d_hz)
+        ke, kd, ka = self._filters(dt)
         ef, df, ie = self.ef, self.df, self.ie
         raw = (vrx - v[0], vry - v[1])
         out = [0.0, 0.0]
@@ -219,7 +235,7 @@ class GuidedPositionControl:
             ef[k] += ke * (raw[k] - prev)
             df[k] += kd * ((ef[k] - prev) / dt - df[k])
             out[k] = at[k] + q.vel_xy_p * ef[k] + ie[k] + q.vel_xy_d * df[k]
-        ef[2] += _lowpass(dt, q.vel_xy_filt_hz) * ((vrz - v[2]) - ef[2])
+        ef[2] += ke * ((vrz - v[2]) - ef[2])
         arz = at[2] + q.vel_z_p * ef[2] + ie[2]
         # 4. lean limit
         a_max = g * math.tan(q.angle_max)
@@ -232,7 +248,7 @@ class GuidedPositionControl:
                 ie[k] = max(-q.vel_xy_imax, min(q.vel_xy_imax, ie[k] + q.vel_xy_i * ef[k] * dt))
         ie[2] = max(-q.vel_z_imax, min(q.vel_z_imax, ie[2] + q.vel_z_i * ef[2] * dt))
         # 5. vertical acceleration PI on the measured acceleration
-        self.azf += _lowpass(dt, q.acc_z_filt_hz) * (az_meas - self.azf)
+        self.azf += ka * (az_meas - self.azf)
         ea = arz - self.azf
         lim = q.acc_z_imax * g
         self.ia = max(-lim, min(lim, self.ia + q.acc_z_i * ea * dt))
