@@ -13,7 +13,8 @@ arrival spread, messages and data lost.
           --fault push:3:5:8:0,-2,0 --fault partition:3:5:8+push:3:5:8:0,-2,0
 
   (the peaks are those of ``gamma_spread_peak_by_s``: seconds 5-8 and 14 on);
-* as real processes at speedup 2 (etc_agent/lab/faults.py, the fault tests' own harness):
+* as real processes (etc_agent/lab/faults.py, the fault tests' own harness, at its ``SPEEDUP``, 4, the
+  crashes at 2):
   agent 3 and then the gate killed with SIGKILL at t = 6 s and 12 s under ``--restart-agents
   --restart-gate --refresh 0.5``; the launcher interrupted with SIGINT (Ctrl-C) at t = 4 s.
 

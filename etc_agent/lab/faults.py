@@ -26,6 +26,10 @@ from etc_agent.lab.sitl import sitl_process
 from etc_agent.lab.tcp_proxy import TcpProxy
 from etc_agent.records.agent_log import TickRecord, read_agent_log
 
+#: The speedup the process faults fly at: what a 2-core machine holds for five bundled vehicles, their
+#: agents and the gate (each vehicle's clock keeps 0.99 of the mission's or better there).
+SPEEDUP = 4.0
+
 
 def gone(pid: int) -> bool:
     try:
@@ -36,7 +40,7 @@ def gone(pid: int) -> bool:
 
 
 @contextlib.contextmanager
-def launcher(out: Path, scenario: Path, *extra: str, speedup: float = 2.0):
+def launcher(out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP):
     """``etc-fleet run`` as a process in its own session, killed at the end whatever happens (its
     children follow by their parent-death signal)."""
     cmd = [sys.executable, "-m", "etc_agent.fleet.cli", "run", str(scenario), "--speedup", repr(speedup)]
@@ -52,7 +56,7 @@ def launcher(out: Path, scenario: Path, *extra: str, speedup: float = 2.0):
 
 
 def fly(
-    out: Path, scenario: Path, *extra: str, speedup: float = 2.0, timeout_wall: float = 300.0
+    out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP, timeout_wall: float = 300.0
 ) -> tuple[int, str, dict | None]:
     """``etc-fleet run`` to its end: (exit code, its output, the run's summary.json or None)."""
     with launcher(out, scenario, *extra, speedup=speedup) as proc:
@@ -90,9 +94,10 @@ def fly_with_crashes(
 ) -> tuple[dict, int, str, float, float]:
     """``scenario`` (the paper's mission) at speedup 2 with supervision and a 0.5 s refresh: agent 3 is
     killed at mission ``t_agent``, the gate at ``t_gate`` (SIGKILL, no chance to clean up).  Returns
-    (summary, exit code, launcher output, the kill times)."""
+    (summary, exit code, launcher output, the kill times).  Speedup 2, not :data:`SPEEDUP`: a restarted
+    agent takes a few wall seconds to start and connect, and the mission must leave it time to rejoin."""
     extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
-    with launcher(out, scenario, *extra) as proc:
+    with launcher(out, scenario, *extra, speedup=2.0) as proc:
         ta = wait_mission_t(out, t_agent)
         os.kill(pids(out)["agent_3"], signal.SIGKILL)
         tg = wait_mission_t(out, t_gate)
@@ -103,7 +108,7 @@ def fly_with_crashes(
 
 
 def fly_interrupted(scenario: Path, out: Path, t: float = 4.0) -> tuple[dict, int, str, float]:
-    """``scenario`` at speedup 2, the launcher sent SIGINT (Ctrl-C) at mission ``t``."""
+    """``scenario`` at :data:`SPEEDUP`, the launcher sent SIGINT (Ctrl-C) at mission ``t``."""
     with launcher(out, scenario) as proc:
         t_int = wait_mission_t(out, t)
         os.kill(proc.pid, signal.SIGINT)
@@ -135,10 +140,12 @@ def line_scenario(path: Path, n: int, t_f: float = 10.0) -> Path:
 
 
 def sitl(sc: Path, vid: int, tmp: Path, *extra: str):
-    """A bundled SITL vehicle of scenario ``sc`` at speedup 2 (etc_agent/lab/sitl.py)."""
+    """A bundled SITL vehicle of scenario ``sc`` at :data:`SPEEDUP` (etc_agent/lab/sitl.py)."""
 
     return sitl_process(
-        "--scenario", str(sc), "--id", str(vid), "--speedup", "2", "--ekf-delay", "2", *extra, tmp=tmp
+        *("--scenario", str(sc), "--id", str(vid), "--speedup", repr(SPEEDUP), "--ekf-delay", "2"),
+        *extra,
+        tmp=tmp,
     )
 
 
@@ -150,7 +157,7 @@ class PeerNeverReady:
     out: Path
 
 
-def fly_with_a_mute_peer(tmp: Path, ready_timeout: float = 40.0) -> PeerNeverReady:
+def fly_with_a_mute_peer(tmp: Path, ready_timeout: float = 60.0) -> PeerNeverReady:
     """Two vehicles; vehicle 2's URL is a socket that accepts and never speaks (a vehicle that does not
     boot): the launcher waits ``--ready-timeout`` mission s for it."""
     sc = line_scenario(tmp / "pair.toml", 2)
@@ -183,10 +190,10 @@ class LinkCut:
     speeds_held: list[float]  # the vehicle's speed (its own tlog) over the last 2 mission s of the cut
 
 
-def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 8.0) -> LinkCut:
-    """One vehicle flown through a TCP proxy that is cut at mission t = 3 s for ``cut_wall_s`` wall s
-    (16 mission s at speedup 2: GUID_TIMEOUT, 3 s, then, as ArduCopter SITL does, braking past the held
-    point, the propagated reference, and flying back to it, at rest some 8-11 s later) and restored."""
+def fly_with_a_cut_link(tmp: Path, cut_mission_s: float = 16.0) -> LinkCut:
+    """One vehicle flown through a TCP proxy that is cut at mission t = 3 s for ``cut_mission_s`` mission s
+    (GUID_TIMEOUT, 3 s, then, as ArduCopter SITL does, braking past the held point, the propagated
+    reference, and flying back to it, at rest some 8-11 s later) and restored."""
     from pymavlink import mavutil
 
     sc = line_scenario(tmp / "solo.toml", 1, t_f=20.0)
@@ -199,6 +206,7 @@ def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 8.0) -> LinkCut:
             agent = pids(out)["agent_1"]
             cpu0 = cpu_seconds(agent)
             proxy.cut()
+            cut_wall_s = cut_mission_s / SPEEDUP
             time.sleep(cut_wall_s)
             cpu = (cpu_seconds(agent) - cpu0) / cut_wall_s
             wall_restore = time.time()
@@ -207,7 +215,7 @@ def fly_with_a_cut_link(tmp: Path, cut_wall_s: float = 8.0) -> LinkCut:
     log = mavutil.mavlink_connection(str(tlog))
     speeds = []
     while (m := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
-        if wall_restore - 1.0 < m._timestamp < wall_restore:  # 14-16 mission s after the cut
+        if wall_restore - 2.0 / SPEEDUP < m._timestamp < wall_restore:  # the cut's last 2 mission s
             speeds.append(float(np.linalg.norm([m.vx, m.vy, m.vz])))
     return LinkCut(
         proc.returncode, text.decode(errors="replace"), out, 20.0, t_cut, cpu, proxy.connections, speeds

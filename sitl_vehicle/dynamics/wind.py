@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from network.geo import enu_to_ned
 
@@ -94,6 +93,9 @@ class DrydenTurbulence:
         self._rows: list[tuple[float, float, float]] = [tuple(float(x) for x in self._samples[0])]
 
     def _extend(self, n_needed: int) -> None:
+        # imported here, not with the module: scipy.signal costs a vehicle process about 1 s to load
+        from scipy.signal import lfilter
+
         while len(self._rows) < n_needed:
             noise = self._rng.standard_normal((_CHUNK, 3))
             cols = []

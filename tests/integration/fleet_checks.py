@@ -1,9 +1,14 @@
-"""Checks of a run folder shared by the fleet tests: the gate's topology rule and the sending rule."""
+"""Checks of a run folder shared by the fleet tests: the gate's topology rule, the sending rule and the
+view's recording."""
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from pathlib import Path
+
+import psutil
+from rerun.chunk import RrdReader
 
 from etc_agent.records.agent_log import read_agent_log
 from etc_agent.records.gate_log import read_gate_log
@@ -51,3 +56,36 @@ def missing_samples(run: Path, sc: Scenario, slack: float = 0.01) -> list[tuple[
                         break
                     s = s_end
     return missing
+
+
+def recording_problems(run: Path, ids: tuple[int, ...]) -> list[str]:
+    """What the run's ``recording.rrd`` lacks: each vehicle's positions (10 frames per mission s), one
+    event marker per sample its agent took, the digraph's edges at every slot, and one deliveries row per
+    delivery the gate logged (plus the static series style)."""
+    rows: Counter = Counter()
+    for chunk in RrdReader(run / "recording.rrd").stream():
+        rows[str(chunk.entity_path)] += chunk.num_rows
+    problems = []
+    for vid in ids:
+        if rows[f"/world/vehicles/{vid}"] <= 200:  # 10 frames per mission s over 23 s
+            problems.append(f"vehicle {vid}: {rows[f'/world/vehicles/{vid}']} position rows")
+        samples = read_agent_log(run / f"agent_{vid}.jsonl").samples
+        if not rows[f"/world/events/{vid}"] == len(samples) > 0:
+            problems.append(
+                f"vehicle {vid}: {rows[f'/world/events/{vid}']} event rows for {len(samples)} samples"
+            )
+    if rows["/world/edges"] <= 3 * rows[f"/world/vehicles/{ids[0]}"]:  # every 0.03 s slot
+        problems.append(f"{rows['/world/edges']} edge rows")
+    delivered = read_gate_log(run / "gate" / "gate_events.jsonl").counts()["delivered"]
+    if not rows["/plots/deliveries"] - 1 == delivered > 0:
+        problems.append(f"{rows['/plots/deliveries']} deliveries rows for {delivered} deliveries")
+    return problems
+
+
+def listeners(pid: int) -> list[tuple[str, int]]:
+    """(address, port) of every listening socket of a process and its descendants."""
+    root = psutil.Process(pid)
+    out = []
+    for p in [root, *root.children(recursive=True)]:
+        out += [c.laddr for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+    return [(a.ip, a.port) for a in out]

@@ -2,7 +2,7 @@
 rejoining, the gate crashing and restarting, the vehicle link lost, a peer never starting, Ctrl-C.
 
 The network faults run in process (deterministic, virtual clock); the process faults run the real
-launcher, agents, gate and bundled SITL vehicles over loopback at speedup 2."""
+launcher, agents, gate and bundled SITL vehicles over loopback at speedup 4 (the crashes at 2)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 
 from etc_agent.fleet.fault_sim import calm, held_back_run, run_measured, with_network, with_partition
 from etc_agent.lab.faults import (
+    SPEEDUP,
     fly_interrupted,
     fly_with_a_cut_link,
     fly_with_a_mute_peer,
@@ -171,8 +172,8 @@ def test_a_peer_that_never_gets_ready_stops_the_start_with_its_id(tmp_path):
     r = fly_with_a_mute_peer(tmp_path)
     assert r.code == 1
     msg = "; ".join(r.summary["failures"])
-    assert "vehicles [2] not ready after 40 mission s" in msg, msg
-    assert 20.0 <= r.wall_s < 60.0
+    assert "vehicles [2] not ready after 60 mission s" in msg, msg
+    assert 60.0 / SPEEDUP <= r.wall_s < 60.0 / SPEEDUP + 40.0
     assert not read_agent_log(r.out / "agent_1.jsonl").ticks
     assert all(gone(pid) for pid in pids(r.out).values())
 

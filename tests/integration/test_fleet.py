@@ -11,7 +11,7 @@ import time
 import pytest
 
 from etc_agent.fleet.supervisor import FleetOptions, run_fleet
-from etc_agent.lab.faults import gone, launcher
+from etc_agent.lab.faults import SPEEDUP, gone, launcher
 from network.scenario import load_scenario
 from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples
 from tests.paths import PAPER
@@ -22,7 +22,7 @@ pytestmark = pytest.mark.integration
 @pytest.fixture(scope="module")
 def process_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("fleet") / "run"
-    opts = FleetOptions(PAPER, speedup=2.0, out=out, figures=False, progress=False)
+    opts = FleetOptions(PAPER, speedup=SPEEDUP, out=out, figures=False, progress=False)
     folder, summary = run_fleet(opts)
     return folder, summary
 
@@ -86,7 +86,7 @@ def test_the_run_folder_holds_logs_tlogs_and_run_json(process_run):
     for vid in range(1, 6):
         st = json.loads((run / f"vehicle_{vid}_status.json").read_text())
         assert st["counters"].get("bad_epoch_file", 0) == 0
-        assert st["mission_time"] == pytest.approx(2.0 * (st["wall"] - epoch), abs=0.3), st
+        assert st["mission_time"] == pytest.approx(SPEEDUP * (st["wall"] - epoch), abs=0.3), st
 
 
 @pytest.mark.timeout(240)

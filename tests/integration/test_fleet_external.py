@@ -1,5 +1,7 @@
 """The fleet flying vehicles it did not start (`--vehicles external`): here five bundled SITL vehicles with
-the PX4 personality, started by the test, so the agents go through PX4's OFFBOARD conventions."""
+the PX4 personality, started by the test, so the agents go through PX4's OFFBOARD conventions; the run
+is watched with ``--view``, so the live view is tested in the process mode too (its recording holds
+what the in-process view test checks)."""
 
 from __future__ import annotations
 
@@ -9,8 +11,9 @@ import sys
 import pytest
 
 from etc_agent.fleet.child import start_child, stop_children
-from etc_agent.lab.faults import fly
+from etc_agent.lab.faults import SPEEDUP, fly
 from network.scenario import load_scenario
+from tests.integration.fleet_checks import recording_problems
 from tests.paths import PAPER
 
 pytestmark = pytest.mark.integration
@@ -31,7 +34,7 @@ def px4_vehicles(tmp_path):
                 "--port",
                 "0",
                 "--speedup",
-                "2",
+                repr(SPEEDUP),
                 "--ekf-delay",
                 "2",
                 "--udp",  # five at once: no ground-station link to 14550
@@ -47,7 +50,8 @@ def px4_vehicles(tmp_path):
 def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     out = tmp_path / "run"
     urls = ",".join(px4_vehicles)
-    code, text, s = fly(out, PAPER, "--vehicles", "external", "--vehicle-urls", urls, timeout_wall=200)
+    view = ("--view", "--view-linger", "0")  # the live view, in the process mode and on external vehicles
+    code, text, s = fly(out, PAPER, "--vehicles", "external", "--vehicle-urls", urls, *view, timeout_wall=200)
     assert code == 0, text[-4000:]
     assert s["failures"] == []
     assert all(a is not None for a in s["arrival_s"])
@@ -57,3 +61,6 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert not any(name.startswith("vehicle_") for name in info["pids"]), "the fleet started vehicles itself"
     connected = (out / "agent_1.jsonl").read_text()
     assert "connected to px4" in connected
+    served = info["view"]
+    assert served["url"].startswith("http://127.0.0.1:"), served
+    assert recording_problems(out, tuple(range(1, 6))) == []

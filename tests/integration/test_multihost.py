@@ -11,6 +11,7 @@ import sys
 
 import pytest
 
+from etc_agent.lab.faults import SPEEDUP
 from etc_agent.lab.netns import Lab, fly_across, lab_unavailable
 from network.scenario import load_scenario
 from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples
@@ -59,7 +60,7 @@ def multihost_run(tmp_path_factory):
     if _WHY is not None:
         pytest.skip(f"no network namespaces: {_WHY}")
     out = tmp_path_factory.mktemp("multihost") / "run"
-    return out, fly_across(PAPER, out, speedup=2.0)
+    return out, fly_across(PAPER, out, speedup=SPEEDUP)
 
 
 @needs_netns

@@ -9,18 +9,14 @@ import signal
 import sys
 import time
 import urllib.request
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import psutil
 import pytest
-from rerun.chunk import RrdReader
 
 from etc_agent.fleet.child import Child, start_child, stop_children
-from etc_agent.records.agent_log import read_agent_log
-from etc_agent.records.gate_log import read_gate_log
 from tests.browser import Browser, chromium_or_skip, png_pixels, rerun_set_time
+from tests.integration.fleet_checks import listeners, recording_problems
 from tests.paths import PAPER
 
 pytestmark = pytest.mark.integration
@@ -37,15 +33,6 @@ def wait_output(child: Child, text: str, timeout: float) -> None:
         assert child.proc.poll() is None, f"{child.name} exited: {child.tail(8)}"
         assert time.monotonic() < deadline, f"{child.name} never printed {text!r}: {child.tail(8)}"
         time.sleep(0.2)
-
-
-def listeners(pid: int) -> list[tuple[str, int]]:
-    """(address, port) of every listening socket of a process and its descendants."""
-    root = psutil.Process(pid)
-    out = []
-    for p in [root, *root.children(recursive=True)]:
-        out += [c.laddr for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
-    return [(a.ip, a.port) for a in out]
 
 
 def settled_screenshot(b: Browser, path: Path, timeout: float = 150.0) -> np.ndarray:
@@ -112,16 +99,7 @@ def test_every_listener_of_the_view_is_on_loopback(viewed):
 @pytest.mark.timeout(300)
 def test_the_recording_holds_positions_events_and_edges(viewed):
     out, _, _ = viewed
-    rows: Counter = Counter()
-    for chunk in RrdReader(out / "recording.rrd").stream():
-        rows[str(chunk.entity_path)] += chunk.num_rows
-    for vid in range(1, 6):
-        assert rows[f"/world/vehicles/{vid}"] > 200, rows  # 10 frames per mission s over 23 s
-        samples = read_agent_log(out / f"agent_{vid}.jsonl").samples
-        assert rows[f"/world/events/{vid}"] == len(samples) > 0
-    assert rows["/world/edges"] > 3 * rows["/world/vehicles/1"]  # every 0.03 s slot
-    delivered = read_gate_log(out / "gate" / "gate_events.jsonl").counts()["delivered"]
-    assert rows["/plots/deliveries"] - 1 == delivered > 0  # one row more: the static series style
+    assert recording_problems(out, (1, 2, 3, 4, 5)) == []
 
 
 @pytest.mark.timeout(300)
