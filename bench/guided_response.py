@@ -1,28 +1,22 @@
 """GUIDED-mode response over MAVLink, on the bundled SITL vehicle and on real ArduCopter SITL, side by side.
 
-One pymavlink client per vehicle: arm, GUIDED, take off to 10 m, hover, then stream
-SET_POSITION_TARGET_LOCAL_NED (position + velocity + acceleration, LOCAL_NED) at 50 Hz of the vehicle's own
-clock (one setpoint per LOCAL_POSITION_NED, asked for at 50 Hz, for the reference at that message's
-``time_boot_ms``):
+One pymavlink client per vehicle (:class:`etc_agent.lab.flight.FlightClient`): arm, GUIDED, take off to
+10 m, hover, then stream SET_POSITION_TARGET_LOCAL_NED (position + velocity + acceleration, LOCAL_NED) at
+50 Hz of the vehicle's own clock (one setpoint per LOCAL_POSITION_NED for the reference at its
+``time_boot_ms``), the manoeuvres of :mod:`etc_agent.lab.manoeuvres`:
 
-1. a 7 m/s straight line north at 10 m: accelerate at 2 m/s^2, cruise 6 s, brake at 2 m/s^2 to a stop,
-   then hold the end point for 5 s;
-2. back south: accelerate at 2 m/s^2 to 7 m/s, cruise 2 s, then the stream stops (nothing more is sent);
-3. north again from where run 2 stopped: accelerate to 7 m/s, cruise 3 s, then the commanded position
-   jumps 2 m ahead (its velocity and acceleration unchanged) and the cruise goes on for 8 s.
+1. ``line``: 7 m/s north at 10 m: accelerate at 2 m/s^2, cruise 6 s, brake at 2 m/s^2 to a stop, hold;
+2. ``stream_stop``: back south to 7 m/s, cruise 2 s, then the stream stops (nothing more is sent);
+3. ``gap_step``: north again to 7 m/s, cruise 3 s, then the commanded position jumps 2 m ahead (its
+   velocity and acceleration unchanged) and the cruise goes on for 8 s.
 
-Figures (errors against the continuous reference at the position's own ``time_boot_ms``):
-
-* cruise RMS error: 3-D, from 1 s after the end of the acceleration to the start of the braking;
-* mean lag while accelerating: the along-track distance the vehicle is behind the reference, mean over
-  the acceleration (+ = behind);
-* overshoot past the stopping point, after the braking started;
-* stopped: vehicle seconds from the last setpoint of run 2 until the horizontal speed is below 0.5 m/s
-  (ArduCopter holds the last velocity for GUID_TIMEOUT, 3 s, then brakes);
-* gap closed half / 90 %: seconds after run 3's step until the vehicle has closed half / 90 % of the
-  2 m gap (its along-track error against the stepped reference, from the mean over the second before the
-  step), the rate at which the position controller makes up a position error while the velocity is
-  followed (the coordination moves the commanded position off the commanded velocity's integral).
+Figures (``line_figures``, ``stop_time``, ``gap_figures``; errors against the continuous reference at the
+position's own ``time_boot_ms``): the cruise RMS error, the mean lag while accelerating (+ = behind), the
+overshoot past the stopping point, the vehicle seconds from the last setpoint of run 2 until below
+0.5 m/s (ArduCopter holds the last velocity for GUID_TIMEOUT, 3 s, then brakes), and the seconds after
+run 3's step until half / 90 % of the 2 m gap is closed: the rate at which the position controller makes
+up a position error while the velocity is followed (the coordination moves the commanded position off
+the commanded velocity's integral).  ``bench/fidelity.py`` flies these and more against both autopilots.
 
     .venv/bin/python bench/guided_response.py [--targets bundled bundled-ideal arducopter]
         [--url NAME=URL ...] [--speedup 5] [--arducopter-bin PATH] [--save DIR]
@@ -31,9 +25,9 @@ Figures (errors against the continuous reference at the position's own ``time_bo
 model, ``--controller arducopter``), ``bundled-ideal`` the same with ``--controller ideal``;
 ``arducopter`` starts ArduPilot's own ArduCopter SITL (``--arducopter-bin``, default the
 ``ETC_ARDUCOPTER`` environment variable, with ``copter.parm`` beside it) in a temporary folder on a
-free instance; ``--url NAME=URL`` flies a vehicle that is already running (for instance
-``tcp:127.0.0.1:5760``).  Every process the bench starts is ended by its pid.  ``--save DIR`` writes
-each trace as ``DIR/NAME.json``.
+free instance (:func:`etc_agent.lab.sitl.autopilot_instance`); ``--url NAME=URL`` flies a vehicle that
+is already running (for instance ``tcp:127.0.0.1:5760``).  Every process the bench starts is ended by
+its pid.  ``--save DIR`` writes each vehicle's tracks as ``DIR/NAME.json``.
 """
 
 from __future__ import annotations
@@ -41,71 +35,22 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import os
 import sys
-import tempfile
-import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil  # noqa: E402
-
+from bench.fidelity import bundled  # noqa: E402
 from etc_agent.fleet import autopilot_sitl  # noqa: E402
-from etc_agent.lab.sitl import command, sitl_process  # noqa: E402
+from etc_agent.lab import manoeuvres as mv  # noqa: E402
+from etc_agent.lab.flight import FlightClient  # noqa: E402
+from etc_agent.lab.sitl import autopilot_instance  # noqa: E402
 
-M = mavutil.mavlink
-ALTITUDE = 10.0  # m
-SPEED = 7.0  # m/s
-ACCEL = 2.0  # m/s^2
-CRUISE_S = 6.0  # run 1 cruise
-HOLD_S = 5.0  # run 1: the end point held
-CRUISE2_S = 2.0  # run 2 cruise before the stream stops
-AFTER_S = 10.0  # run 2: recorded after the last setpoint
-CRUISE3_S = 3.0  # run 3 cruise before the step
-GAP_M = 2.0  # run 3: the step ahead in the commanded position
-GAP_AFTER_S = 8.0  # run 3: cruise after the step
-STOPPED_SPEED = 0.5  # m/s
-SETPOINT_HZ = 50.0
 HOME = (47.397742, 8.545594, 488.0)
-TYPE_MASK_PVA = M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE  # position, velocity, acceleration and yaw
-
-
-def profile(t: float, cruise_s: float | None) -> tuple[float, float, float]:
-    """Along-track (s, v, a) at ``t`` of the line: accelerate, cruise ``cruise_s``, brake (None: never)."""
-    t_a = SPEED / ACCEL
-    d_a = 0.5 * ACCEL * t_a * t_a
-    if t <= 0.0:
-        return 0.0, 0.0, 0.0
-    if t < t_a:
-        return 0.5 * ACCEL * t * t, ACCEL * t, ACCEL
-    if cruise_s is None or t < t_a + cruise_s:
-        return d_a + SPEED * (t - t_a), SPEED, 0.0
-    total = 2.0 * t_a + cruise_s
-    length = 2.0 * d_a + SPEED * cruise_s
-    if t < total:
-        r = total - t
-        return length - 0.5 * ACCEL * r * r, ACCEL * r, -ACCEL
-    return length, 0.0, 0.0
-
-
-@dataclass
-class Trace:
-    """What one vehicle did: per LOCAL_POSITION_NED, (run, reference time s, north, east, down, vn, ve, vd);
-    the hover point; the vehicle time of run 2's last setpoint."""
-
-    name: str
-    rows: list[tuple[int, float, float, float, float, float, float, float]] = field(default_factory=list)
-    hover: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    last_setpoint_s: float = 0.0
-    start3: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    notes: list[str] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -118,167 +63,27 @@ class Figures:
     gap_90_s: float
 
 
-def figures(tr: Trace) -> Figures:
-    """The four figures of the module docstring from a trace."""
-    t_a = SPEED / ACCEL
-    t_dec = t_a + CRUISE_S
-    length = 2.0 * 0.5 * ACCEL * t_a * t_a + SPEED * CRUISE_S
-    n0, e0, d0 = tr.hover
-    sq, lags, along_after = [], [], []
-    for run, tau, n, e, d, *_ in tr.rows:
-        if run != 1:
-            continue
-        s = profile(tau, CRUISE_S)[0]
-        en, ee, ed = n - (n0 + s), e - e0, d - d0
-        if t_a + 1.0 < tau < t_dec:
-            sq.append(en * en + ee * ee + ed * ed)
-        if 0.0 <= tau <= t_a:
-            lags.append(-en)
-        if tau >= t_dec:
-            along_after.append(n - n0)
-    gap_half, gap_90 = _gap_closing(tr)
-    stopped = math.nan
-    for run, tau, _n, _e, _d, vn, ve, _vd in tr.rows:
-        if run == 2 and tau > tr.last_setpoint_s and math.hypot(vn, ve) < STOPPED_SPEED:
-            stopped = tau - tr.last_setpoint_s
-            break
+def fly(name: str, url: str) -> dict[str, mv.Track]:
+    """Take off and fly the three runs on the vehicle at ``url``."""
+    with FlightClient(url, name) as f:
+        f.take_off()
+        return {
+            "line": f.fly(mv.line(1.0)),
+            "stop": f.fly(mv.stream_stop(-1.0)),
+            "gap": f.fly(mv.gap_step(1.0)),
+        }
+
+
+def figures(tracks: dict[str, mv.Track]) -> Figures:
+    line, gap = mv.line_figures(tracks["line"]), mv.gap_figures(tracks["gap"])
     return Figures(
-        math.sqrt(sum(sq) / len(sq)) if sq else math.nan,
-        sum(lags) / len(lags) if lags else math.nan,
-        max(0.0, max(along_after) - length) if along_after else math.nan,
-        stopped,
-        gap_half,
-        gap_90,
+        line["cruise_rms"],
+        line["lag"],
+        line["overshoot"],
+        mv.stop_time(tracks["stop"]),
+        gap["half"],
+        gap["ninety"],
     )
-
-
-def _gap_closing(tr: Trace) -> tuple[float, float]:
-    """Run 3's two gap figures (module docstring) from its rows."""
-    t_step = SPEED / ACCEL + CRUISE3_S
-    n0 = tr.start3[0]
-    err = [
-        (tau, n - (n0 + profile(tau, None)[0] + (GAP_M if tau >= t_step else 0.0)))
-        for run, tau, n, *_ in tr.rows
-        if run == 3
-    ]
-    before = [e for tau, e in err if t_step - 1.0 <= tau < t_step]
-    if not before:
-        return math.nan, math.nan
-    base = sum(before) / len(before)
-    out = []
-    for frac in (0.5, 0.9):
-        hit = next((tau for tau, e in err if tau >= t_step and e - base >= GAP_M * (frac - 1.0)), None)
-        out.append(math.nan if hit is None else hit - t_step)
-    return out[0], out[1]
-
-
-def _send(m: mavutil.mavfile, t_boot_ms: int, p, v, a) -> None:
-    m.mav.set_position_target_local_ned_send(
-        t_boot_ms, m.target_system, 1, M.MAV_FRAME_LOCAL_NED, TYPE_MASK_PVA, *p, *v, *a, 0.0, 0.0
-    )
-
-
-def _wait(m: mavutil.mavfile, pred, types, wall_s: float, what: str):
-    deadline = time.time() + wall_s
-    while time.time() < deadline:
-        msg = m.recv_match(type=types, blocking=True, timeout=0.2)
-        if msg is not None and pred(msg):
-            return msg
-    raise TimeoutError(f"timed out waiting for {what}")
-
-
-def _takeoff(m: mavutil.mavfile, speedup: float) -> None:
-    """Arm (retried while the autopilot is not ready), GUIDED, take off to ALTITUDE, settle."""
-    command(m, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1e6 / SETPOINT_HZ)
-    deadline = time.time() + 240.0
-    while True:  # ArduCopter arms once its EKF uses GPS; then GUIDED and the takeoff right away
-        if time.time() > deadline:
-            raise TimeoutError("the vehicle did not arm and take off")
-        if command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) != M.MAV_RESULT_ACCEPTED:
-            time.sleep(0.5)
-            continue
-        guided = command(m, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
-        took_off = command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, ALTITUDE)
-        if guided == took_off == M.MAV_RESULT_ACCEPTED:
-            break
-        time.sleep(0.5)
-    _wait(m, lambda p: -p.z > ALTITUDE - 0.15, "LOCAL_POSITION_NED", 120.0, "the takeoff altitude")
-    first = _wait(m, lambda p: True, "LOCAL_POSITION_NED", 10.0, "a position")
-    _wait(m, lambda p: p.time_boot_ms - first.time_boot_ms > 4000, "LOCAL_POSITION_NED", 60.0, "the hover")
-
-
-def _stream(
-    m: mavutil.mavfile, tr: Trace, run: int, start, sign: float, cruise_s, stop_s, record_s, step_at=None
-):
-    """Stream the line from ``start`` (heading north for sign +1, south for -1) until reference time
-    ``stop_s``, its position GAP_M further on from ``step_at`` (None: never); record until ``record_s``.
-    Returns the reference time (vehicle s) of the last setpoint."""
-    t0 = None
-    last = 0.0
-    n0, e0, d0 = start
-    while True:
-        msg = m.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5.0)
-        if msg is None:
-            raise TimeoutError("no LOCAL_POSITION_NED")
-        if t0 is None:
-            t0 = msg.time_boot_ms
-        tau = (msg.time_boot_ms - t0) / 1000.0
-        tr.rows.append((run, tau, msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
-        if tau <= stop_s:
-            s, v, a = profile(tau, cruise_s)
-            if step_at is not None and tau >= step_at:
-                s += GAP_M
-            _send(m, msg.time_boot_ms, (n0 + sign * s, e0, d0), (sign * v, 0.0, 0.0), (sign * a, 0.0, 0.0))
-            last = tau
-        if tau >= record_s:
-            return last
-
-
-def fly(name: str, url: str, speedup: float) -> Trace:
-    """Fly both runs on the vehicle at ``url``."""
-    m = mavutil.mavlink_connection(url, source_system=255, source_component=M.MAV_COMP_ID_MISSIONPLANNER)
-    try:
-        if m.wait_heartbeat(timeout=60) is None:
-            raise TimeoutError(f"{name}: no heartbeat from {url}")
-        _takeoff(m, speedup)
-        p = _wait(m, lambda p: True, "LOCAL_POSITION_NED", 10.0, "a position")
-        tr = Trace(name, hover=(p.x, p.y, -ALTITUDE))
-        t_a = SPEED / ACCEL
-        total1 = 2.0 * t_a + CRUISE_S
-        _stream(m, tr, 1, tr.hover, 1.0, CRUISE_S, total1 + HOLD_S, total1 + HOLD_S)
-        length = 2.0 * 0.5 * ACCEL * t_a * t_a + SPEED * CRUISE_S
-        start2 = (tr.hover[0] + length, tr.hover[1], tr.hover[2])
-        stop2 = t_a + CRUISE2_S
-        tr.last_setpoint_s = _stream(m, tr, 2, start2, -1.0, None, stop2, stop2 + AFTER_S)
-        p = _wait(m, lambda p: True, "LOCAL_POSITION_NED", 10.0, "a position")
-        tr.start3 = (p.x, p.y, -ALTITUDE)
-        step = t_a + CRUISE3_S
-        _stream(m, tr, 3, tr.start3, 1.0, None, step + GAP_AFTER_S, step + GAP_AFTER_S, step_at=step)
-        return tr
-    finally:
-        m.close()
-
-
-@contextlib.contextmanager
-def bundled(speedup: float, controller: str) -> Iterator[str]:
-    args = ("--personality", "ardupilot", "--controller", controller, "--speedup", f"{speedup:g}")
-    with sitl_process(*args) as sp:
-        yield f"tcp:127.0.0.1:{sp.port}"
-
-
-@contextlib.contextmanager
-def arducopter(binary: Path, speedup: float) -> Iterator[str]:
-    (lock,) = autopilot_sitl.reserve_instances(autopilot_sitl.ARDUCOPTER, 1)
-    work = Path(tempfile.mkdtemp(prefix="guided-response-arducopter-"))
-    inst = autopilot_sitl.SitlInstance(
-        autopilot_sitl.ARDUCOPTER, lock.instance, 1, speedup, HOME, work, binary=binary
-    )
-    sp = autopilot_sitl.start(inst, lock)
-    try:
-        autopilot_sitl.wait_listening(sp)
-        yield sp.spec.url
-    finally:
-        autopilot_sitl.stop(sp)
 
 
 def table(results: dict[str, Figures]) -> str:
@@ -318,21 +123,24 @@ def main(argv: list[str] | None = None) -> int:
         if t == "arducopter":
             if args.arducopter_bin is None:
                 ap.error("the arducopter target needs --arducopter-bin or ETC_ARDUCOPTER")
-            jobs.append((t, arducopter(args.arducopter_bin, args.speedup)))
+            jobs.append(
+                (t, autopilot_instance(autopilot_sitl.ARDUCOPTER, args.arducopter_bin, args.speedup, HOME))
+            )
         else:
-            jobs.append((t, bundled(args.speedup, "ideal" if t == "bundled-ideal" else "arducopter")))
+            controller = "ideal" if t == "bundled-ideal" else "arducopter"
+            jobs.append((t, bundled("ardupilot", args.speedup, controller, windy=False)))
     for spec in args.url:
         name, _, url = spec.partition("=")
         jobs.append((name, contextlib.nullcontext(url)))
     for name, ctx in jobs:
         with ctx as url:
-            tr = fly(name, url, args.speedup)
-        results[name] = figures(tr)
+            tracks = fly(name, url)
+        results[name] = figures(tracks)
         print(f"{name}: {results[name]}", file=sys.stderr, flush=True)
         if args.save is not None:
             args.save.mkdir(parents=True, exist_ok=True)
-            (args.save / f"{name}.json").write_text(json.dumps(tr.__dict__))
-    print(f"speedup {args.speedup:g}, setpoints p+v+a at {SETPOINT_HZ:g} Hz of vehicle time")
+            (args.save / f"{name}.json").write_text(json.dumps({k: asdict(t) for k, t in tracks.items()}))
+    print(f"speedup {args.speedup:g}, setpoints p+v+a at {mv.SETPOINT_HZ:g} Hz of vehicle time")
     print(table(results))
     return 0
 

@@ -1,5 +1,6 @@
 """Real ``sitl-vehicle`` and ``etc-gate`` processes on loopback (started with :mod:`etc_agent.fleet.child`,
-as the launcher starts them), and a pymavlink ground station to talk to the vehicle.
+as the launcher starts them), one real autopilot SITL instance (:func:`autopilot_instance`), and a pymavlink
+ground station to talk to the vehicle.
 
 Every process is ended by its pid when its ``with`` block ends, whatever the block does.
 """
@@ -16,6 +17,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from etc_agent.fleet import autopilot_sitl
 from etc_agent.fleet.child import Child, running, stop_children
 from network.zenoh_config import free_tcp_port
 
@@ -163,3 +165,30 @@ def wait_for(m: mavutil.mavfile, predicate, msg_type: str, timeout: float):
         if msg is not None and predicate(msg):
             return msg
     return None
+
+
+@contextlib.contextmanager
+def autopilot_instance(
+    kind: str, install: Path, speedup: float, home: tuple[float, float, float], sysid: int = 1
+) -> Iterator[str]:
+    """One real autopilot SITL instance (``kind`` of :mod:`etc_agent.fleet.autopilot_sitl`: ArduCopter
+    from its binary, ``copter.parm`` beside it; PX4 from its folder) on a free instance number, booted at
+    ``home``, in a fresh temporary folder, as ``etc-fleet run --vehicles KIND`` starts it; yields its
+    MAVLink URL once it listens; ended by pid at the end."""
+    problem = autopilot_sitl.check_install(kind, install)
+    if problem:
+        raise autopilot_sitl.SitlError(problem)
+    (lock,) = autopilot_sitl.reserve_instances(kind, 1)
+    work = Path(tempfile.mkdtemp(prefix=f"{kind}-sitl-"))
+    where = {"binary": install} if kind == autopilot_sitl.ARDUCOPTER else {"px4_dir": install}
+    try:
+        inst = autopilot_sitl.SitlInstance(kind, lock.instance, sysid, speedup, home, work, **where)
+        sp = autopilot_sitl.start(inst, lock)
+    except BaseException:
+        lock.release()
+        raise
+    try:
+        autopilot_sitl.wait_listening(sp)
+        yield sp.spec.url
+    finally:
+        autopilot_sitl.stop(sp)
