@@ -12,8 +12,9 @@ field), the type masks from :mod:`etc_agent.agent.vehicle_link`:
   OFFBOARD again.
 
 Setpoints are paced by the vehicle's own clock: one per LOCAL_POSITION_NED (asked for at SETPOINT_HZ),
-for the reference at that message's ``time_boot_ms``.  Between manoeuvres the client keeps a hold setpoint
-flowing (PX4 leaves OFFBOARD without one).  Waiting times are wall seconds.
+for the reference at that message's ``time_boot_ms``, relative to where the vehicle was when it started.
+Between manoeuvres the client keeps a hold setpoint flowing (PX4 leaves OFFBOARD without one): where the
+last one ended, at ALTITUDE.  Waiting times are wall seconds.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ TYPE_MASK_POS_VEL = (
 )
 STREAMS_HZ = {M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: SETPOINT_HZ, M.MAVLINK_MSG_ID_ATTITUDE: SETPOINT_HZ}
 _ZERO = (0.0, 0.0, 0.0)
+#: A manoeuvre starts once the vehicle is within SETTLE_M of its hold point and slower than SETTLE_SPEED.
+SETTLE_M, SETTLE_SPEED = 0.5, 0.2
 
 
 class FlightError(RuntimeError):
@@ -237,9 +240,9 @@ class FlightClient:
         self.hold = (self.pos[0], self.pos[1], -altitude)
         self.wait_vehicle_s(3.0)
 
-    def settle(self, point: tuple[float, float, float], min_s: float = 3.0, wall_s: float = 120.0) -> None:
-        """Hold ``point`` (GUIDED / OFFBOARD again if the vehicle left it) until within 0.3 m of it and below
-        0.2 m/s, for at least ``min_s`` vehicle seconds."""
+    def settle(self, point: tuple[float, float, float], min_s: float = 1.0, wall_s: float = 120.0) -> None:
+        """Hold ``point`` (GUIDED / OFFBOARD again if the vehicle left it) for at least ``min_s`` vehicle
+        seconds, until within SETTLE_M of it and below SETTLE_SPEED."""
         self.hold = point
         if not self.in_guided():
             self.enter_guided()
@@ -248,18 +251,16 @@ class FlightClient:
         def there(m) -> bool:
             if m.get_type() != "LOCAL_POSITION_NED" or self.pos is None:
                 return False
-            return math.dist(self.pos, point) < 0.3 and math.hypot(*self.vel) < 0.2
+            return math.dist(self.pos, point) < SETTLE_M and math.hypot(*self.vel) < SETTLE_SPEED
 
         self._pump(there, wall_s, f"the vehicle settled at {point}")
 
-    def fly(
-        self, man: Manoeuvre, start: tuple[float, float, float] | None = None, wall_s: float = 300.0
-    ) -> Track:
-        """Settle at ``start`` (default: where it is, at ALTITUDE), stream ``man`` and record it."""
-        if start is None:
-            self._pump(lambda m: self.pos is not None, wall_s, "a position")
-            start = (round(self.pos[0], 1), round(self.pos[1], 1), -ALTITUDE)
-        self.settle(start)
+    def fly(self, man: Manoeuvre, settle_s: float = 1.0, wall_s: float = 300.0) -> Track:
+        """Settle (:meth:`settle`) at the hold point (where the last manoeuvre ended, at ALTITUDE), then
+        stream ``man`` from where the vehicle is and record it; hold where it ends."""
+        self._pump(lambda m: self.pos is not None, wall_s, "a position")
+        self.settle(self.hold or (self.pos[0], self.pos[1], -ALTITUDE), settle_s)
+        start = self.pos
         tr = Track(man.name)
         self.hold = None
         t0: int | None = None
@@ -296,13 +297,5 @@ class FlightClient:
             )
             if done:
                 tr.wall_s, tr.vehicle_s = time.monotonic() - wall0, tau
-                self.hold = (msg.x, msg.y, -ALTITUDE) if man.end_when_stopped else self._end_point(man, start)
+                self.hold = (msg.x, msg.y, -ALTITUDE)
                 return tr
-
-    @staticmethod
-    def _end_point(man: Manoeuvre, start) -> tuple[float, float, float]:
-        c = man.command(man.stream_s)
-        if c.pos is not None:
-            return _add(c.pos, start)
-        r = man.reference(man.stream_s)
-        return _add(tuple(map(float, r)), start)

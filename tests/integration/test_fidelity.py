@@ -1,0 +1,102 @@
+"""The bundled vehicle's line against the real autopilot's, live: the four figures of the line
+(:mod:`etc_agent.lab.manoeuvres`: cruise RMS error, mean lag while accelerating, overshoot past the stopping
+point, time to stop after the stream stops at 7 m/s) of ``sitl-vehicle --personality ardupilot`` against
+ArduPilot's ArduCopter SITL (GUIDED), and of ``--personality px4`` (its default flight model) against PX4
+SITL with SIH (OFFBOARD), each within the target of ``bench/fidelity.py`` (:func:`manoeuvres.meets`:
+25 %, or 0.05 m below 0.2 m).
+
+One flight per vehicle, all of them at once (the cases' flights start with the module), the bundled one
+at the same speedup as the real one: the figures are in vehicle time, each setpoint paced by the
+vehicle's own clock, and a wall-clock latency of the client counts K times at speedup K.  ArduCopter at
+5, PX4 SIH at 2, what this machine holds for one instance.  Needs ETC_ARDUCOPTER / ETC_PX4 (skipped with
+the reason without).
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from etc_agent.fleet import autopilot_sitl as ap
+from etc_agent.lab import manoeuvres as mv
+from etc_agent.lab.flight import FlightClient
+from etc_agent.lab.sitl import autopilot_instance, sitl_process
+
+pytestmark = pytest.mark.integration
+
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def _install(kind: str) -> Path:
+    var = "ETC_ARDUCOPTER" if kind == ap.ARDUCOPTER else "ETC_PX4"
+    value = os.environ.get(var)
+    if not value:
+        pytest.skip(f"{var} is not set (the {kind} SITL build)")
+    problem = ap.check_install(kind, Path(value))
+    if problem:
+        pytest.fail(f"{var}={value}: {problem}")
+    return Path(value)
+
+
+#: The line's four figures and their units (the target's absolute band is for metres).
+UNITS = {"cruise RMS error": "m", "mean lag while accelerating": "m", "overshoot": "m", "stop time": "s"}
+
+
+def _line(url: str, name: str) -> dict[str, float]:
+    with FlightClient(url, name) as f:
+        f.take_off()
+        line, stop = f.fly(mv.line(1.0)), f.fly(mv.stream_stop(-1.0))
+    figs = mv.line_figures(line)
+    return {
+        "cruise RMS error": figs["cruise_rms"],
+        "mean lag while accelerating": figs["lag"],
+        "overshoot": figs["overshoot"],
+        "stop time": mv.stop_time(stop),
+    }
+
+
+def _bundled(personality: str, speedup: float) -> dict[str, float]:
+    with sitl_process("--personality", personality, "--speedup", f"{speedup:g}") as sp:
+        return _line(f"tcp:127.0.0.1:{sp.port}", f"bundled {personality}")
+
+
+def _real(kind: str, install: Path, speedup: float) -> dict[str, float]:
+    with autopilot_instance(kind, install, speedup, HOME) as url:
+        return _line(url, f"real {kind}")
+
+
+CASES = {"ardupilot": (ap.ARDUCOPTER, 5.0), "px4": (ap.PX4, 2.0)}
+
+
+@pytest.fixture(scope="module")
+def flights():
+    """Every case whose autopilot is installed, flown at once from the start (bundled and real side by
+    side): personality -> (bundled future, real future).  Each flight ends its processes by pid."""
+    with ThreadPoolExecutor(4) as pool:
+        futures = {}
+        for personality, (kind, speedup) in CASES.items():
+            var = "ETC_ARDUCOPTER" if kind == ap.ARDUCOPTER else "ETC_PX4"
+            if os.environ.get(var) and ap.check_install(kind, Path(os.environ[var])) is None:
+                futures[personality] = (
+                    pool.submit(_bundled, personality, speedup),
+                    pool.submit(_real, kind, Path(os.environ[var]), speedup),
+                )
+        yield futures
+
+
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize("personality", list(CASES))
+def test_the_bundled_line_is_within_the_target_of_the_real_autopilots(personality, flights):
+    kind, _ = CASES[personality]
+    _install(kind)
+    bundled, real = flights[personality]
+    bundled_f, real_f = bundled.result(), real.result()
+    met = {n: mv.meets(bundled_f[n], real_f[n], unit) for n, unit in UNITS.items()}
+    report = "\n".join(
+        f"{n}: bundled {bundled_f[n]:.3f} {u}, real {real_f[n]:.3f} {u}: {'met' if met[n] else 'MISSED'}"
+        for n, u in UNITS.items()
+    )
+    assert all(met.values()), f"bundled {personality} against real {kind}, outside the target:\n{report}"
