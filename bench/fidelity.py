@@ -27,7 +27,9 @@ the manoeuvres of :mod:`etc_agent.lab.manoeuvres` on each, every setpoint paced 
 
 Target: every figure within 25 % of the real autopilot's, or within 0.05 m where the real figure (in
 metres) is below 0.2 m.  The table also gives each vehicle's clock ratio (vehicle seconds per wall
-second over the speedup, lowest over its manoeuvres) and the load average.
+second over the speedup, lowest over its manoeuvres), the load average, and flags a manoeuvre in which
+the vehicle left GUIDED / OFFBOARD while streamed to, or went more than 0.1 vehicle s without a
+position (and so a setpoint): a loaded machine's, not the autopilot's, to be rerun.
 
     .venv/bin/python bench/fidelity.py [--pairs ardupilot px4] [--manoeuvres line step velocity curve wind]
         [--arducopter-bin PATH] [--px4-dir PATH] [--arducopter-speedup 5] [--px4-speedup 2]
@@ -69,6 +71,7 @@ WIND_SPEED = 4.0  # m/s, from the east (across the north-south line)
 #: ArduCopter SITL's wind: from the east, the same at every height.
 ARDUCOPTER_WIND = {"SIM_WIND_SPD": WIND_SPEED, "SIM_WIND_DIR": 90.0, "SIM_WIND_T": 1.0, "SIM_WIND_TURB": 0.0}
 WIND_ENU = (-WIND_SPEED, 0.0, 0.0)  # the same wind for the bundled vehicle: blowing west
+MAX_GAP_S = 0.1  # a longer gap between two setpoints (positions lost or late) spoils a manoeuvre
 PX4_NO_WIND = "PX4 SIH has no wind model (SIH_* parameters: mass, inertia, thrust, drag, home)"
 
 
@@ -273,9 +276,14 @@ def table(pair: Pair, which: tuple[str, ...], bundled_v: list[float], real_v: li
 
 
 def clock_note(name: str, tracks: dict[str, mv.Track], speedup: float) -> str:
+    """The vehicle's lowest clock ratio over its manoeuvres, and any it left GUIDED / OFFBOARD in."""
     ratios = [mv.clock_ratio(t, speedup) for t in tracks.values()]
     low = min(ratios) if ratios else math.nan
-    return f"{name}: speedup {speedup:g}, clock ratio min {low:.3f}"
+    left = [f"{k} at {t.left_mode_at:.1f} s" for k, t in tracks.items() if mv.left_mode_while_streamed(t)]
+    gaps = [f"{k} {mv.setpoint_gap(t):.2f} s" for k, t in tracks.items() if mv.setpoint_gap(t) > MAX_GAP_S]
+    how = f"; LEFT GUIDED / OFFBOARD while streamed: {', '.join(left)} (rerun)" if left else ""
+    how += f"; SETPOINT GAPS over {MAX_GAP_S:g} s: {', '.join(gaps)} (rerun)" if gaps else ""
+    return f"{name}: speedup {speedup:g}, clock ratio min {low:.3f}{how}"
 
 
 def _path(text: str) -> Path | None:

@@ -275,6 +275,8 @@ class FlightClient:
                 continue
             self._take(msg)
             mtype = msg.get_type()
+            if mtype == "HEARTBEAT" and t0 is not None and tr.left_mode_at is None and not self.in_guided():
+                tr.left_mode_at = (self.boot_ms - t0) / 1000.0
             if mtype == "ATTITUDE" and t0 is not None:
                 tr.att_t.append((msg.time_boot_ms - t0) / 1000.0)
                 tr.tilt_deg.append(tilt_deg(msg.roll, msg.pitch))

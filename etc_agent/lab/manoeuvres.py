@@ -237,7 +237,9 @@ def s_curve() -> Manoeuvre:
 class Track:
     """One manoeuvre as flown: per LOCAL_POSITION_NED its reference time (s), position and velocity
     relative to the start point (NED); per ATTITUDE its time and tilt (deg); the time of the last
-    setpoint; and the wall and vehicle seconds it took (their ratio is the vehicle's clock rate)."""
+    setpoint; when the vehicle was first seen out of GUIDED / OFFBOARD (None: never; PX4 leaves OFFBOARD
+    once a stream stops); and the wall and vehicle seconds it took (their ratio is the vehicle's clock
+    rate)."""
 
     name: str
     t: list[float] = field(default_factory=list)
@@ -246,6 +248,7 @@ class Track:
     att_t: list[float] = field(default_factory=list)
     tilt_deg: list[float] = field(default_factory=list)
     last_setpoint_s: float = 0.0
+    left_mode_at: float | None = None
     wall_s: float = 0.0
     vehicle_s: float = 0.0
 
@@ -255,6 +258,21 @@ class Track:
             np.asarray(self.pos, float).reshape(-1, 3),
             np.asarray(self.vel, float).reshape(-1, 3),
         )
+
+
+def left_mode_while_streamed(tr: Track) -> bool:
+    """Whether the vehicle left GUIDED / OFFBOARD while the manoeuvre still streamed to it (the track is
+    not the autopilot's response to the manoeuvre then: an offboard-loss failsafe, a client that fell
+    behind)."""
+    return tr.left_mode_at is not None and tr.left_mode_at <= tr.last_setpoint_s
+
+
+def setpoint_gap(tr: Track) -> float:
+    """The longest vehicle time between two positions (so two setpoints) while the manoeuvre streamed:
+    1 / SETPOINT_HZ when nothing was lost (a longer one leaves the autopilot on a stale setpoint)."""
+    t = np.asarray(tr.t, float)
+    t = t[t <= tr.last_setpoint_s]
+    return float(np.max(np.diff(t))) if t.size > 1 else math.nan
 
 
 def tilt_deg(roll: float, pitch: float) -> float:

@@ -49,6 +49,9 @@ def _line(url: str, name: str) -> dict[str, float]:
     with FlightClient(url, name) as f:
         f.take_off()
         line, stop = f.fly(mv.line(1.0)), f.fly(mv.stream_stop(-1.0))
+    for tr in (line, stop):  # else the track is a failsafe's or a stale setpoint's, not the response
+        assert not mv.left_mode_while_streamed(tr), f"{name} left GUIDED / OFFBOARD in the {tr.name}"
+        assert mv.setpoint_gap(tr) < 0.1, f"{name}: {mv.setpoint_gap(tr):.2f} s without a position (load)"
     figs = mv.line_figures(line)
     return {
         "cruise RMS error": figs["cruise_rms"],

@@ -163,3 +163,17 @@ def test_tilt_and_clock_ratio():
 )
 def test_the_fidelity_target(bundled, real, unit, ok):
     assert mv.meets(bundled, real, unit) is ok
+
+
+def test_a_track_left_the_mode_only_if_it_did_so_while_streamed():
+    tr = mv.Track("x", last_setpoint_s=5.5)
+    assert not mv.left_mode_while_streamed(tr)
+    tr.left_mode_at = 8.0  # PX4's offboard-loss failsafe after the stream stopped
+    assert not mv.left_mode_while_streamed(tr)
+    tr.left_mode_at = 3.0
+    assert mv.left_mode_while_streamed(tr)
+
+
+def test_the_setpoint_gap_is_the_longest_wait_between_positions_while_streamed():
+    tr = mv.Track("x", t=[0.0, 0.02, 0.04, 0.5, 0.52, 3.0], last_setpoint_s=0.52)
+    assert mv.setpoint_gap(tr) == pytest.approx(0.46)  # 0.52 -> 3.0 came after the stream
