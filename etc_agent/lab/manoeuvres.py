@@ -335,12 +335,13 @@ def stop_time(tr: Track) -> float:
 def step_figures(tr: Track, sign: float = 1.0, size: float = STEP_M) -> dict[str, float]:
     """Of a :func:`position_step`: the rise time (10 % to 90 % of the step), the overshoot past the
     target, and the settling time (from the step until the vehicle stays within SETTLE_BAND_M of the
-    target; nan if it never settles within the track)."""
+    target along the step's axis, where a real autopilot's estimate also wanders across it; nan if it
+    never settles within the track)."""
     t, p, _ = tr.arrays()
     x = sign * p[:, 0]
     t10 = next((a for a, b in zip(t, x, strict=True) if b >= 0.1 * size), math.nan)
     t90 = next((a for a, b in zip(t, x, strict=True) if b >= 0.9 * size), math.nan)
-    outside = np.nonzero(np.linalg.norm(p - np.array(_axis(sign, size)), axis=1) > SETTLE_BAND_M)[0]
+    outside = np.nonzero(np.abs(x - size) > SETTLE_BAND_M)[0]
     if outside.size == 0:
         settle = 0.0
     elif outside[-1] == len(t) - 1:
