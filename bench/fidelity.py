@@ -197,11 +197,11 @@ def bundled(personality: str, speedup: float, controller: str | None, windy: boo
     args = ["--personality", personality, "--speedup", f"{speedup:g}"]
     if controller:
         args += ["--controller", controller]
-    tmp = Path(tempfile.mkdtemp(prefix="fidelity-"))
-    if windy:
-        args += ["--scenario", str(wind_scenario(tmp)), "--id", "1"]
-    with sitl_process(*args, tmp=tmp) as sp:
-        yield f"tcp:127.0.0.1:{sp.port}"
+    with tempfile.TemporaryDirectory(prefix="fidelity-") as tmp:
+        if windy:
+            args += ["--scenario", str(wind_scenario(Path(tmp))), "--id", "1"]
+        with sitl_process(*args, tmp=Path(tmp)) as sp:
+            yield f"tcp:127.0.0.1:{sp.port}"
 
 
 def fly_bundled(

@@ -173,22 +173,22 @@ def autopilot_instance(
 ) -> Iterator[str]:
     """One real autopilot SITL instance (``kind`` of :mod:`etc_agent.fleet.autopilot_sitl`: ArduCopter
     from its binary, ``copter.parm`` beside it; PX4 from its folder) on a free instance number, booted at
-    ``home``, in a fresh temporary folder, as ``etc-fleet run --vehicles KIND`` starts it; yields its
-    MAVLink URL once it listens; ended by pid at the end."""
+    ``home``, in a temporary work folder (removed at the end), as ``etc-fleet run --vehicles KIND``
+    starts it; yields its MAVLink URL once it listens; ended by pid at the end."""
     problem = autopilot_sitl.check_install(kind, install)
     if problem:
         raise autopilot_sitl.SitlError(problem)
-    (lock,) = autopilot_sitl.reserve_instances(kind, 1)
-    work = Path(tempfile.mkdtemp(prefix=f"{kind}-sitl-"))
     where = {"binary": install} if kind == autopilot_sitl.ARDUCOPTER else {"px4_dir": install}
-    try:
-        inst = autopilot_sitl.SitlInstance(kind, lock.instance, sysid, speedup, home, work, **where)
-        sp = autopilot_sitl.start(inst, lock)
-    except BaseException:
-        lock.release()
-        raise
-    try:
-        autopilot_sitl.wait_listening(sp)
-        yield sp.spec.url
-    finally:
-        autopilot_sitl.stop(sp)
+    with tempfile.TemporaryDirectory(prefix=f"{kind}-sitl-") as work:
+        (lock,) = autopilot_sitl.reserve_instances(kind, 1)
+        try:
+            inst = autopilot_sitl.SitlInstance(kind, lock.instance, sysid, speedup, home, Path(work), **where)
+            sp = autopilot_sitl.start(inst, lock)
+        except BaseException:
+            lock.release()
+            raise
+        try:
+            autopilot_sitl.wait_listening(sp)
+            yield sp.spec.url
+        finally:
+            autopilot_sitl.stop(sp)

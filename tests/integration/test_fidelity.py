@@ -15,6 +15,7 @@ the reason without).
 from __future__ import annotations
 
 import os
+import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -62,7 +63,10 @@ def _line(url: str, name: str) -> dict[str, float]:
 
 
 def _bundled(personality: str, speedup: float) -> dict[str, float]:
-    with sitl_process("--personality", personality, "--speedup", f"{speedup:g}") as sp:
+    with (
+        tempfile.TemporaryDirectory(prefix="fidelity-") as tmp,
+        sitl_process("--personality", personality, "--speedup", f"{speedup:g}", tmp=Path(tmp)) as sp,
+    ):
         return _line(f"tcp:127.0.0.1:{sp.port}", f"bundled {personality}")
 
 
