@@ -44,12 +44,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import copy
 import json
 import math
 import os
 import sys
 import tempfile
+import tomllib
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -181,9 +181,7 @@ def fly_windy(url: str, name: str) -> dict[str, mv.Track]:
 
 def wind_scenario(folder: Path) -> Path:
     """The paper scenario with a steady WIND_ENU (its vehicle 1 starts at the scenario's origin)."""
-    import tomllib
-
-    doc = copy.deepcopy(tomllib.loads(PAPER.read_text(encoding="utf-8")))
+    doc = tomllib.loads(PAPER.read_text(encoding="utf-8"))
     doc["wind"] = {"steady_enu": list(WIND_ENU)}
     path = folder / "crosswind.toml"
     path.write_text(dump_scenario(doc, "the paper scenario in a steady crosswind (bench/fidelity.py)"))
