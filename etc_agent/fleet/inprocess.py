@@ -31,7 +31,7 @@ from network.packet import Sample
 from network.scenario import Scenario
 from sitl_vehicle.autopilot.flight_models import build_vehicle, flight_model, param_table
 from sitl_vehicle.dynamics.vehicle import Setpoint as VSetpoint
-from sitl_vehicle.dynamics.vehicle import Vehicle
+from sitl_vehicle.dynamics.vehicle import Vehicle, VehicleBatch
 from sitl_vehicle.dynamics.wind import WindModel
 
 
@@ -123,10 +123,10 @@ def run_inprocess(
     for vid, a in agents.items():
         vehicles[vid].command(a.setpoint(k0 * dt), k0 * dt)
     steps = int(round(t_stop / dt))
+    advance = advance_all(vehicles)
     for k in range(k0 + 1, steps + 1):
         t = k * dt
-        for veh in vehicles.values():
-            veh.advance(t)
+        advance(t)
         for d in gate.due(t):
             agents[d.dest].on_packet(d.data, t)
         for vid, a in agents.items():
@@ -213,6 +213,27 @@ class SitlVehicleModel:
         self.v.set_setpoint(
             VSetpoint(pos=f.position_to_ned(sp.pos), vel=f.vector_to_ned(sp.vel), acc=f.vector_to_ned(sp.acc))
         )
+
+
+def advance_all(vehicles: dict[int, VehicleModel]) -> Callable[[float], None]:
+    """``advance(t)`` for every vehicle model: SITL vehicle cores in one batch (``VehicleBatch``: one
+    compiled call per tick for the fleet, the floats of each stepped alone), other models one by one."""
+    models = list(vehicles.values())
+    if not models or not all(isinstance(m, SitlVehicleModel) for m in models):
+
+        def each(t: float) -> None:
+            for m in models:
+                m.advance(t)
+
+        return each
+    batch = VehicleBatch([m.v for m in models])
+
+    def batched(t: float) -> None:
+        batch.step([t - m.t if t > m.t else 0.0 for m in models])
+        for m in models:
+            m.t = max(m.t, t)
+
+    return batched
 
 
 def sitl_vehicles(

@@ -40,12 +40,21 @@ target propagated kinematically, see ``controller.py``) and the vehicle's ``(p, 
 
 The force is ``f = m (a_r,x, a_r,y, a_thrust - g)`` (NED); the caller turns it into an attitude, which
 ArduCopter shapes with ATC_INPUT_TC (``controller.py``).
+
+The loops are compiled kernels (``network.jit.kernel``) on the controller's state in one float array
+(``PSC_*`` indices) and its parameters in another (:func:`psc_constants`); :class:`GuidedPositionControl`
+holds them for one vehicle, ``sitl_vehicle.dynamics.vehicle.VehicleBatch`` in rows for a fleet.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
+
+import numpy as np
+
+from network.jit import kernel
 
 #: k_sp / k_sv: the target closes a gap to the commanded position at 1/s (fitted to ArduCopter SITL's
 #: closing of a 2 m step, ``bench/guided_response.py``).
@@ -82,6 +91,28 @@ class PscParams:
     input_tc: float = 0.15  # ATC_INPUT_TC, s (used by the attitude stage in controller.py)
 
 
+#: The state of the loops, one float each (flags 0 or 1): the shaped target, the integrators and filters.
+PSC_FIELDS = (
+    "engaged", "ptx", "pty", "ptz", "vtx", "vty", "vtz", "atx", "aty", "atz", "iex", "iey", "iez",
+    "efx", "efy", "efz", "dfx", "dfy", "ia", "azf", "lean_limited", "filters_dt", "ke", "kd", "ka",
+)  # fmt: skip
+(ENGAGED, PT, _PTY, _PTZ, VT, _VTY, _VTZ, AT, _ATY, _ATZ, IE, _IEY, _IEZ, EF, _EFY, _EFZ, DF, _DFY, IA, AZF,
+ LEAN_LIMITED, FILTERS_DT, KE, KD, KA) = range(len(PSC_FIELDS))  # fmt: skip
+PSC_SIZE = len(PSC_FIELDS)
+#: Indices of :func:`psc_constants`: PscParams' fields in order, then gravity.
+(K_POS_XY_P, K_VEL_XY_P, K_VEL_XY_I, K_VEL_XY_D, K_VEL_XY_IMAX, K_VEL_XY_FILT, K_VEL_XY_FILT_D, K_POS_Z_P,
+ K_VEL_Z_P, K_VEL_Z_I, K_VEL_Z_IMAX, K_ACC_Z_P, K_ACC_Z_I, K_ACC_Z_IMAX, K_ACC_Z_FILT, K_JERK_XY, K_JERK_Z,
+ K_SPEED_XY, K_SPEED_UP, K_SPEED_DOWN, K_ACCEL_XY, K_ACCEL_Z, K_ANGLE_MAX, K_INPUT_TC,
+ K_GRAVITY) = range(25)  # fmt: skip
+PSC_CONSTANTS = 25
+
+
+def psc_constants(params: PscParams, gravity: float) -> np.ndarray:
+    """The parameters as the kernels read them (``K_*``)."""
+    return np.array([*dataclasses.astuple(params), gravity], dtype=float)
+
+
+@kernel
 def sqrt_ctrl(err: float, kp: float, accel: float) -> float:
     """ArduPilot-style square-root controller: ``kp err`` within ``d = accel / kp^2`` of the target, else
     ``sign(err) sqrt(2 accel (|err| - d/2))``, the speed from which braking at ``accel`` stops on it."""
@@ -95,105 +126,196 @@ def sqrt_ctrl(err: float, kp: float, accel: float) -> float:
     return math.copysign(math.sqrt(2.0 * accel * (abs(err) - 0.5 * d_lin)), err)
 
 
+@kernel
 def _lowpass(dt: float, hz: float) -> float:
     """Coefficient of a first-order low-pass at ``hz`` stepped by ``dt`` (1 = no filtering)."""
     return 1.0 if hz <= 0.0 else 1.0 - math.exp(-2.0 * math.pi * hz * dt)
 
 
+@kernel
+def psc_reset(s: np.ndarray) -> None:
+    """Forget the target and zero the integrators and filters; the next update starts from the vehicle."""
+    s[ENGAGED : AZF + 1] = 0.0
+
+
+@kernel
+def psc_on_ground(s: np.ndarray, px: float, py: float, pz: float) -> None:
+    """Idling on the ground: integrators and filters zeroed, the target kept on the vehicle except for
+    its upward part (a climb the command asks for builds up while the motors idle)."""
+    if s[ENGAGED] == 0.0:
+        return
+    s[IE : IA + 1] = 0.0
+    s[PT], s[PT + 1], s[PT + 2] = px, py, min(s[PT + 2], pz)
+    s[VT], s[VT + 1], s[VT + 2] = 0.0, 0.0, min(s[VT + 2], 0.0)
+    s[AT], s[AT + 1], s[AT + 2] = 0.0, 0.0, min(s[AT + 2], 0.0)
+
+
+@kernel
+def _shape(
+    s: np.ndarray, k: np.ndarray, has_pc: bool, pcx: float, pcy: float, pcz: float, vcx: float, vcy: float,
+    vcz: float, acx: float, acy: float, acz: float, px: float, py: float, pz: float, dt: float,
+) -> None:  # fmt: skip
+    """Step 1: move the internal target towards the command within A and J."""
+    if not has_pc:  # velocity-only command: no position to close; the target stays on the vehicle
+        s[PT], s[PT + 1], s[PT + 2] = px, py, pz
+    # horizontal
+    a_lim, j = k[K_ACCEL_XY], k[K_JERK_XY]
+    ksv = j / a_lim
+    ksp = SHAPE_POS_RATIO * ksv
+    vsx, vsy = vcx, vcy
+    if has_pc:
+        ex, ey = pcx - s[PT], pcy - s[PT + 1]
+        d = math.hypot(ex, ey)
+        if d > 1e-9:
+            sc = sqrt_ctrl(d, ksp, 0.5 * a_lim) / d
+            vsx += sc * ex
+            vsy += sc * ey
+    asx = acx + ksv * (vsx - s[VT])
+    asy = acy + ksv * (vsy - s[VT + 1])
+    n = math.hypot(asx, asy)
+    if n > a_lim:
+        asx, asy = asx * a_lim / n, asy * a_lim / n
+    dax, day = asx - s[AT], asy - s[AT + 1]
+    n = math.hypot(dax, day)
+    step = j * dt
+    if n > step:
+        dax, day = dax * step / n, day * step / n
+    s[AT] += dax
+    s[AT + 1] += day
+    # vertical: not shaped (the target is the command; see the module docstring)
+    if has_pc:
+        s[PT + 2] = pcz
+    s[VT + 2], s[AT + 2] = vcz, acz
+    for i in range(2):
+        s[PT + i] += (s[VT + i] + 0.5 * s[AT + i] * dt) * dt
+        s[VT + i] += s[AT + i] * dt
+
+
+@kernel
+def psc_update(
+    s: np.ndarray, k: np.ndarray, has_pc: bool, pcx: float, pcy: float, pcz: float, vcx: float, vcy: float,
+    vcz: float, acx: float, acy: float, acz: float, px: float, py: float, pz: float, vx: float, vy: float,
+    vz: float, az_meas: float, mass: float, dt: float,
+) -> tuple[float, float, float]:  # fmt: skip
+    """The NED force (N) the rotors must produce now (the module docstring's steps), for the command
+    ``(pc, vc, ac)`` (``has_pc`` False: velocity only) and the vehicle at ``p``, ``v`` with measured
+    vertical acceleration ``az_meas``; ``s`` the loops' state, ``k`` :func:`psc_constants`."""
+    g = k[K_GRAVITY]
+    if s[ENGAGED] == 0.0:
+        s[ENGAGED] = 1.0
+        s[PT], s[PT + 1], s[PT + 2] = px, py, pz
+        s[VT], s[VT + 1], s[VT + 2] = vx, vy, vz
+        s[AT : AT + 3] = 0.0
+        s[EF : DF + 2] = 0.0
+    _shape(s, k, has_pc, pcx, pcy, pcz, vcx, vcy, vcz, acx, acy, acz, px, py, pz, dt)
+    # 2. position P -> velocity reference
+    ex, ey = s[PT] - px, s[PT + 1] - py
+    d = math.hypot(ex, ey)
+    sc = sqrt_ctrl(d, k[K_POS_XY_P], k[K_ACCEL_XY]) / d if d > 1e-9 else k[K_POS_XY_P]
+    vrx, vry = s[VT] + sc * ex, s[VT + 1] + sc * ey
+    n = math.hypot(vrx, vry)
+    if n > k[K_SPEED_XY]:
+        vrx, vry = vrx * k[K_SPEED_XY] / n, vry * k[K_SPEED_XY] / n
+    vrz = s[VT + 2] + sqrt_ctrl(s[PT + 2] - pz, k[K_POS_Z_P], k[K_ACCEL_Z])
+    vrz = max(-k[K_SPEED_UP], min(k[K_SPEED_DOWN], vrz))
+    # 3. velocity PID (filtered error and derivative); the filters' coefficients kept per step size
+    if dt != s[FILTERS_DT]:
+        s[FILTERS_DT] = dt
+        s[KE] = _lowpass(dt, k[K_VEL_XY_FILT])
+        s[KD] = _lowpass(dt, k[K_VEL_XY_FILT_D])
+        s[KA] = _lowpass(dt, k[K_ACC_Z_FILT])
+    ke, kd, ka = s[KE], s[KD], s[KA]
+    raw0, raw1 = vrx - vx, vry - vy
+    out0 = out1 = 0.0
+    for i in range(2):
+        prev = s[EF + i]
+        s[EF + i] += ke * ((raw0 if i == 0 else raw1) - prev)
+        s[DF + i] += kd * ((s[EF + i] - prev) / dt - s[DF + i])
+        o = s[AT + i] + k[K_VEL_XY_P] * s[EF + i] + s[IE + i] + k[K_VEL_XY_D] * s[DF + i]
+        if i == 0:
+            out0 = o
+        else:
+            out1 = o
+    s[EF + 2] += ke * ((vrz - vz) - s[EF + 2])
+    arz = s[AT + 2] + k[K_VEL_Z_P] * s[EF + 2] + s[IE + 2]
+    # 4. lean limit
+    a_max = g * math.tan(k[K_ANGLE_MAX])
+    n = math.hypot(out0, out1)
+    lean_limited = n > a_max
+    s[LEAN_LIMITED] = 1.0 if lean_limited else 0.0
+    imax = k[K_VEL_XY_IMAX]
+    if lean_limited:
+        out0, out1 = out0 * a_max / n, out1 * a_max / n
+    else:
+        for i in range(2):
+            s[IE + i] = max(-imax, min(imax, s[IE + i] + k[K_VEL_XY_I] * s[EF + i] * dt))
+    zmax = k[K_VEL_Z_IMAX]
+    s[IE + 2] = max(-zmax, min(zmax, s[IE + 2] + k[K_VEL_Z_I] * s[EF + 2] * dt))
+    # 5. vertical acceleration PI on the measured acceleration
+    s[AZF] += ka * (az_meas - s[AZF])
+    ea = arz - s[AZF]
+    lim = k[K_ACC_Z_IMAX] * g
+    s[IA] = max(-lim, min(lim, s[IA] + k[K_ACC_Z_I] * ea * dt))
+    athr = arz + k[K_ACC_Z_P] * ea + s[IA]
+    return mass * out0, mass * out1, mass * (athr - g)
+
+
 class GuidedPositionControl:
-    """The shaped target and the loops of the module docstring; :meth:`update` once per outer step."""
+    """The shaped target and the loops of the module docstring for one vehicle; :meth:`update` once per
+    outer step.  ``state`` and ``constants`` are its arrays (the fleet may hand it rows of its own,
+    :meth:`rehome`)."""
 
     def __init__(self, params: PscParams | None = None, gravity: float = 9.80665) -> None:
-        self.params = params or PscParams()
         self.gravity = gravity
-        self._filters_dt: float | None = None
-        self._filters_params: PscParams | None = None
-        self._filters_k = (1.0, 1.0, 1.0)
-        self.lean_limited = False
-        self.reset()
+        self.state = np.zeros(PSC_SIZE)
+        self.state[FILTERS_DT] = -1.0
+        self.constants = np.zeros(PSC_CONSTANTS)
+        self.params = params or PscParams()
+
+    @property
+    def params(self) -> PscParams:
+        """The parameters; assigning new ones takes effect at the next update."""
+        return self._params
+
+    @params.setter
+    def params(self, params: PscParams) -> None:
+        self._params = params
+        self.constants[:] = psc_constants(params, self.gravity)
+        self.state[FILTERS_DT] = -1.0  # the filters' coefficients are recomputed at the next update
+
+    def rehome(self, state_row: np.ndarray, constants_row: np.ndarray) -> None:
+        """Keep the state and parameters in these rows (a fleet's arrays) from now on."""
+        state_row[:], constants_row[:] = self.state, self.constants
+        self.state, self.constants = state_row, constants_row
+
+    @property
+    def engaged(self) -> bool:
+        return bool(self.state[ENGAGED])
+
+    @property
+    def lean_limited(self) -> bool:
+        return bool(self.state[LEAN_LIMITED])
+
+    @property
+    def pt(self) -> np.ndarray:
+        """The shaped target position (a view of the state)."""
+        return self.state[PT : PT + 3]
+
+    @property
+    def vt(self) -> np.ndarray:
+        return self.state[VT : VT + 3]
+
+    @property
+    def at(self) -> np.ndarray:
+        return self.state[AT : AT + 3]
 
     def reset(self) -> None:
         """Forget the target and zero the integrators and filters; the next update starts from the vehicle."""
-        self.engaged = False
-        self.pt = [0.0, 0.0, 0.0]
-        self.vt = [0.0, 0.0, 0.0]
-        self.at = [0.0, 0.0, 0.0]
-        self.ie = [0.0, 0.0, 0.0]  # velocity integrators (x, y, z), m/s^2
-        self.ef = [0.0, 0.0, 0.0]  # low-passed velocity errors
-        self.df = [0.0, 0.0]  # low-passed derivative of the horizontal velocity error
-        self.ia = 0.0  # vertical acceleration integrator, m/s^2
-        self.azf = 0.0  # low-passed measured vertical acceleration (NED), m/s^2
+        psc_reset(self.state)
 
     def on_ground(self, p: tuple[float, float, float]) -> None:
-        """Idling on the ground: integrators and filters zeroed, the target kept on the vehicle except for
-        its upward part (a climb the command asks for builds up while the motors idle)."""
-        if not self.engaged:
-            return
-        self.ie = [0.0, 0.0, 0.0]
-        self.ef = [0.0, 0.0, 0.0]
-        self.df = [0.0, 0.0]
-        self.ia = 0.0
-        pt, vt, at = self.pt, self.vt, self.at
-        pt[0], pt[1], pt[2] = p[0], p[1], min(pt[2], p[2])
-        vt[0], vt[1], vt[2] = 0.0, 0.0, min(vt[2], 0.0)
-        at[0], at[1], at[2] = 0.0, 0.0, min(at[2], 0.0)
-
-    def _filters(self, dt: float) -> tuple[float, float, float]:
-        """The low-pass coefficients (FLTE, FLTD, ACCZ_FLTE) at step ``dt``, kept until ``dt`` or the
-        parameters change (the outer step is fixed: computed once, not three exponentials a step)."""
-        if dt != self._filters_dt or self.params is not self._filters_params:
-            q = self.params
-            self._filters_dt, self._filters_params = dt, q
-            self._filters_k = (
-                _lowpass(dt, q.vel_xy_filt_hz),
-                _lowpass(dt, q.vel_xy_filt_d_hz),
-                _lowpass(dt, q.acc_z_filt_hz),
-            )
-        return self._filters_k
-
-    def _engage(self, p: tuple, v: tuple) -> None:
-        self.engaged = True
-        self.pt, self.vt, self.at = list(p), list(v), [0.0, 0.0, 0.0]
-        self.ef = [0.0, 0.0, 0.0]
-        self.df = [0.0, 0.0]
-
-    def _shape(self, pc: tuple | None, vc: tuple, ac: tuple, p: tuple, dt: float) -> None:
-        """Step 1: move the internal target towards the command within A and J."""
-        q = self.params
-        pt, vt, at = self.pt, self.vt, self.at
-        if pc is None:  # velocity-only command: no position to close; the target stays on the vehicle
-            pt[0], pt[1], pt[2] = p
-        # horizontal
-        a_lim, j = q.accel_xy, q.jerk_xy
-        ksv = j / a_lim
-        ksp = SHAPE_POS_RATIO * ksv
-        vsx, vsy = vc[0], vc[1]
-        if pc is not None:
-            ex, ey = pc[0] - pt[0], pc[1] - pt[1]
-            d = math.hypot(ex, ey)
-            if d > 1e-9:
-                s = sqrt_ctrl(d, ksp, 0.5 * a_lim) / d
-                vsx += s * ex
-                vsy += s * ey
-        asx = ac[0] + ksv * (vsx - vt[0])
-        asy = ac[1] + ksv * (vsy - vt[1])
-        n = math.hypot(asx, asy)
-        if n > a_lim:
-            asx, asy = asx * a_lim / n, asy * a_lim / n
-        dax, day = asx - at[0], asy - at[1]
-        n = math.hypot(dax, day)
-        step = j * dt
-        if n > step:
-            dax, day = dax * step / n, day * step / n
-        at[0] += dax
-        at[1] += day
-        # vertical: not shaped (the target is the command; see the module docstring)
-        if pc is not None:
-            pt[2] = pc[2]
-        vt[2], at[2] = vc[2], ac[2]
-        for k in range(2):
-            pt[k] += (vt[k] + 0.5 * at[k] * dt) * dt
-            vt[k] += at[k] * dt
+        """Idling on the ground (:func:`psc_on_ground`)."""
+        psc_on_ground(self.state, p[0], p[1], p[2])
 
     def update(
         self,
@@ -207,50 +329,9 @@ class GuidedPositionControl:
         dt: float,
     ) -> tuple[float, float, float]:
         """The NED force (N) the rotors must produce now, for the command ``(pc, vc, ac)`` (``pc`` None:
-        velocity only) and the vehicle at ``p``, ``v`` with measured vertical
-        acceleration ``az_meas``."""
-        q = self.params
-        g = self.gravity
-        if not self.engaged:
-            self._engage(p, v)
-        self._shape(pc, vc, ac, p, dt)
-        pt, vt, at = self.pt, self.vt, self.at
-        # 2. position P -> velocity reference
-        ex, ey = pt[0] - p[0], pt[1] - p[1]
-        d = math.hypot(ex, ey)
-        s = sqrt_ctrl(d, q.pos_xy_p, q.accel_xy) / d if d > 1e-9 else q.pos_xy_p
-        vrx, vry = vt[0] + s * ex, vt[1] + s * ey
-        n = math.hypot(vrx, vry)
-        if n > q.speed_xy:
-            vrx, vry = vrx * q.speed_xy / n, vry * q.speed_xy / n
-        vrz = vt[2] + sqrt_ctrl(pt[2] - p[2], q.pos_z_p, q.accel_z)
-        vrz = max(-q.speed_up, min(q.speed_down, vrz))
-        # 3. velocity PID (filtered error and derivative)
-        ke, kd, ka = self._filters(dt)
-        ef, df, ie = self.ef, self.df, self.ie
-        raw = (vrx - v[0], vry - v[1])
-        out = [0.0, 0.0]
-        for k in range(2):
-            prev = ef[k]
-            ef[k] += ke * (raw[k] - prev)
-            df[k] += kd * ((ef[k] - prev) / dt - df[k])
-            out[k] = at[k] + q.vel_xy_p * ef[k] + ie[k] + q.vel_xy_d * df[k]
-        ef[2] += ke * ((vrz - v[2]) - ef[2])
-        arz = at[2] + q.vel_z_p * ef[2] + ie[2]
-        # 4. lean limit
-        a_max = g * math.tan(q.angle_max)
-        n = math.hypot(out[0], out[1])
-        self.lean_limited = n > a_max
-        if self.lean_limited:
-            out[0], out[1] = out[0] * a_max / n, out[1] * a_max / n
-        else:
-            for k in range(2):
-                ie[k] = max(-q.vel_xy_imax, min(q.vel_xy_imax, ie[k] + q.vel_xy_i * ef[k] * dt))
-        ie[2] = max(-q.vel_z_imax, min(q.vel_z_imax, ie[2] + q.vel_z_i * ef[2] * dt))
-        # 5. vertical acceleration PI on the measured acceleration
-        self.azf += ka * (az_meas - self.azf)
-        ea = arz - self.azf
-        lim = q.acc_z_imax * g
-        self.ia = max(-lim, min(lim, self.ia + q.acc_z_i * ea * dt))
-        athr = arz + q.acc_z_p * ea + self.ia
-        return mass * out[0], mass * out[1], mass * (athr - g)
+        velocity only) and the vehicle at ``p``, ``v`` with measured vertical acceleration ``az_meas``."""
+        x, y, z = (0.0, 0.0, 0.0) if pc is None else pc
+        return psc_update(
+            self.state, self.constants, pc is not None, float(x), float(y), float(z), *map(float, vc),
+            *map(float, ac), *map(float, p), *map(float, v), float(az_meas), float(mass), float(dt),
+        )  # fmt: skip

@@ -5,20 +5,40 @@ run once per sub-step), carrying the remainder, so any sequence of small or unev
 after requested time ``T`` exactly ``floor(T * rate_hz)`` sub-steps have run.
 
 Frames: local NED metres relative to the vehicle's home (its start point on the ground, ``z = 0``).
+
+The sub-steps run in one compiled kernel (:func:`vehicle_ticks`: wind, controller, physics); a
+:class:`VehicleBatch` steps N vehicles with one call of :func:`batch_ticks`, which runs that same kernel
+on each vehicle's rows, so a vehicle stepped in a batch and alone gives the same floats.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from network.jit import kernel
+from sitl_vehicle.dynamics import physics as bk
 from sitl_vehicle.dynamics.airframe import Airframe
-from sitl_vehicle.dynamics.controller import ControllerGains, ControllerLimits, FlightController
-from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl, PscParams
-from sitl_vehicle.dynamics.physics import QuadPhysics, euler_from_quaternion
-from sitl_vehicle.dynamics.wind import WindModel
+from sitl_vehicle.dynamics.controller import (
+    CONTROLLER_CONSTANTS,
+    CONTROLLER_SIZE,
+    ControllerGains,
+    ControllerLimits,
+    FlightController,
+    controller_update,
+)
+from sitl_vehicle.dynamics.guided_psc import PSC_CONSTANTS, PSC_SIZE, GuidedPositionControl, PscParams
+from sitl_vehicle.dynamics.physics import (
+    BODY_CONSTANTS,
+    BODY_SIZE,
+    QuadPhysics,
+    body_step,
+    euler_from_quaternion,
+)
+from sitl_vehicle.dynamics.wind import WindModel, wind_sample
 
 #: Tilt (rad) beyond which a vehicle on the ground is reported unhealthy.
 MAX_GROUND_TILT = math.radians(60.0)
@@ -102,26 +122,37 @@ class Vehicle:
         """Simulated seconds since creation (the sum of the ``dt`` given to :meth:`step`)."""
         return self._time
 
-    def step(self, dt: float) -> None:
-        """Advance physics and controller by ``dt`` seconds (>= 0) in fixed sub-steps."""
+    def _ticks_to(self, dt: float) -> tuple[int, int, float]:
+        """Account ``dt`` more seconds: the sub-steps ``[first, end)`` they complete, and the step size;
+        the wind covers them."""
         if not (math.isfinite(dt) and dt >= 0.0):
             raise ValueError(f"dt must be finite and >= 0, got {dt!r}")
         self._time += dt
-        target = int(self._time * self.rate_hz + 1e-6)
+        first, end = self._ticks, int(self._time * self.rate_hz + 1e-6)
+        self._ticks = max(first, end)
         h = 1.0 / self.rate_hz
-        phys, ctrl, wind = self.physics, self.controller, self.wind
-        follow = self.motors_armed and self.setpoint is not None
-        idle = self.airframe.spin_armed if self.motors_armed else 0.0
-        offset = self.wind_time_offset
-        wn = we = wd = 0.0
-        c1 = c2 = c3 = c4 = idle
-        for tick in range(self._ticks, target):
-            if wind is not None:
-                wn, we, wd = wind.sample(tick * h + offset, -phys.pz)
-            if follow:
-                c1, c2, c3, c4 = ctrl.update(phys, h)
-            phys.step(c1, c2, c3, c4, wn, we, wd, h)
-        self._ticks = max(self._ticks, target)
+        if self.wind is not None:
+            self.wind.cover((end - 1) * h + self.wind_time_offset)
+        return first, end, h
+
+    @property
+    def follows(self) -> bool:
+        """Armed with a setpoint: the controller drives the motors (else they idle, or stop disarmed)."""
+        return self.motors_armed and self.setpoint is not None
+
+    @property
+    def idle(self) -> float:
+        return self.airframe.spin_armed if self.motors_armed else 0.0
+
+    def step(self, dt: float) -> None:
+        """Advance physics and controller by ``dt`` seconds (>= 0) in fixed sub-steps."""
+        first, end, h = self._ticks_to(dt)
+        phys, ctrl, wind = self.physics, self.controller, self.wind or _CALM
+        vehicle_ticks(
+            phys.state, phys.constants, ctrl.state, ctrl.constants, ctrl._psc_state, ctrl._psc_constants,
+            wind.steady, wind.gust_table, wind.table, wind.intensity, self.wind is not None, first, end, h,
+            self.wind_time_offset, self.follows, self.idle,
+        )  # fmt: skip
 
     def set_motors_armed(self, armed: bool) -> None:
         """Armed: motors spin (idle until thrust is needed); disarmed: motors off (a flying vehicle falls)."""
@@ -205,3 +236,106 @@ class Vehicle:
         if b.pz > -0.05 and tilt > MAX_GROUND_TILT:
             return False, f"attitude {math.degrees(tilt):.0f} deg on the ground"
         return True, ""
+
+
+_CALM = WindModel()
+
+
+@kernel
+def vehicle_ticks(
+    b: np.ndarray, bk_: np.ndarray, c: np.ndarray, ck: np.ndarray, ps: np.ndarray, pk: np.ndarray,
+    steady: np.ndarray, gusts: np.ndarray, table: np.ndarray, intensity: float, windy: bool, first: int,
+    end: int, h: float, offset: float, follow: bool, idle: float,
+) -> None:  # fmt: skip
+    """Sub-steps ``first .. end - 1`` of one vehicle: the wind at ``tick h + offset`` and the vehicle's
+    altitude, the controller's motor commands (``follow``; else ``idle``), the physics."""
+    wn = we = wd = 0.0
+    c1 = c2 = c3 = c4 = idle
+    for tick in range(first, end):
+        if windy:
+            wn, we, wd = wind_sample(steady, gusts, table, intensity, tick * h + offset, -b[bk.PZ])
+        if follow:
+            c1, c2, c3, c4 = controller_update(c, ck, ps, pk, b, h)
+        body_step(b, bk_, c1, c2, c3, c4, wn, we, wd, h)
+
+
+@kernel
+def batch_ticks(
+    b: np.ndarray, bk_: np.ndarray, c: np.ndarray, ck: np.ndarray, ps: np.ndarray, pk: np.ndarray,
+    steady: np.ndarray, gusts: np.ndarray, n_gusts: np.ndarray, table: np.ndarray, table_at: np.ndarray,
+    intensity: np.ndarray, windy: np.ndarray, first: np.ndarray, end: np.ndarray, h: np.ndarray,
+    offset: np.ndarray, follow: np.ndarray, idle: np.ndarray,
+) -> None:  # fmt: skip
+    """:func:`vehicle_ticks` for every row ``i`` (vehicle ``i``'s turbulence table is rows
+    ``table_at[i] .. table_at[i + 1] - 1`` of ``table``)."""
+    for i in range(b.shape[0]):
+        vehicle_ticks(
+            b[i], bk_[i], c[i], ck[i], ps[i], pk[i], steady[i], gusts[i, : n_gusts[i]],
+            table[table_at[i] : table_at[i + 1]], intensity[i], windy[i], first[i], end[i], h[i], offset[i],
+            follow[i], idle[i],
+        )  # fmt: skip
+
+
+class VehicleBatch:
+    """N vehicles stepped together: their states and constants become rows of shared arrays (each
+    vehicle object keeps working on its row: setpoints, parameters, telemetry), and :meth:`step` advances
+    them all with one call of :func:`batch_ticks`."""
+
+    def __init__(self, vehicles: list[Vehicle]) -> None:
+        self.vehicles = list(vehicles)
+        n = len(self.vehicles)
+        self.body = np.zeros((n, BODY_SIZE))
+        self.body_k = np.zeros((n, BODY_CONSTANTS))
+        self.ctrl = np.zeros((n, CONTROLLER_SIZE))
+        self.ctrl_k = np.zeros((n, CONTROLLER_CONSTANTS))
+        self.psc = np.zeros((n, PSC_SIZE))
+        self.psc_k = np.zeros((n, PSC_CONSTANTS))
+        for i, v in enumerate(self.vehicles):
+            v.physics.rehome(self.body[i], self.body_k[i])
+            v.controller.rehome(self.ctrl[i], self.ctrl_k[i])
+            if v.controller.psc is not None:
+                v.controller.psc.rehome(self.psc[i], self.psc_k[i])
+            else:
+                self.psc[i], self.psc_k[i] = v.controller._psc_state, v.controller._psc_constants
+            v.controller._psc_state, v.controller._psc_constants = self.psc[i], self.psc_k[i]
+        winds = [v.wind or _CALM for v in self.vehicles]
+        self.windy = np.array([v.wind is not None for v in self.vehicles])
+        self.steady = np.array([w.steady for w in winds]).reshape(n, 3)
+        self.intensity = np.array([w.intensity for w in winds], dtype=float)
+        self.n_gusts = np.array([w.gust_table.shape[0] for w in winds], dtype=np.int64)
+        self.gusts = np.zeros((n, max(1, int(self.n_gusts.max(initial=0))), 5))
+        for i, w in enumerate(winds):
+            self.gusts[i, : self.n_gusts[i]] = w.gust_table
+        self._tables: list[np.ndarray] = []
+        self._table = np.zeros((0, 3))
+        self._table_at = np.zeros(n + 1, dtype=np.int64)
+
+    def _wind_table(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every vehicle's turbulence table in one array (rebuilt when one has grown)."""
+        tables = [(v.wind or _CALM).table for v in self.vehicles]
+        if len(tables) != len(self._tables) or any(
+            a is not b for a, b in zip(tables, self._tables, strict=True)
+        ):
+            self._tables = tables
+            self._table = np.ascontiguousarray(np.concatenate(tables))
+            self._table_at = np.cumsum([0] + [t.shape[0] for t in tables]).astype(np.int64)
+        return self._table, self._table_at
+
+    def step(self, dt: float | Sequence[float]) -> None:
+        """Advance every vehicle by ``dt`` seconds (one for all, or one each), as :meth:`Vehicle.step`."""
+        n = len(self.vehicles)
+        dts = [dt] * n if isinstance(dt, float | int) else list(dt)
+        first = np.empty(n, dtype=np.int64)
+        end = np.empty(n, dtype=np.int64)
+        h = np.empty(n)
+        offset = np.empty(n)
+        follow = np.empty(n, dtype=np.bool_)
+        idle = np.empty(n)
+        for i, v in enumerate(self.vehicles):
+            first[i], end[i], h[i] = v._ticks_to(dts[i])
+            offset[i], follow[i], idle[i] = v.wind_time_offset, v.follows, v.idle
+        table, table_at = self._wind_table()
+        batch_ticks(
+            self.body, self.body_k, self.ctrl, self.ctrl_k, self.psc, self.psc_k, self.steady, self.gusts,
+            self.n_gusts, table, table_at, self.intensity, self.windy, first, end, h, offset, follow, idle,
+        )  # fmt: skip

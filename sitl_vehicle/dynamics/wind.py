@@ -13,7 +13,9 @@
   length scales ``L_w = h``, ``L_u = L_v = h / (0.177 + 0.000823 h_ft)^1.2`` at the reference altitude
   (``h`` clamped to 3..300 m).
 
-Scenario files give wind in ENU; it is turned to NED here, once, on construction.
+Scenario files give wind in ENU; it is turned to NED here, once, on construction.  The sum is a
+compiled kernel (:func:`wind_sample`) on the model's arrays, which the vehicle step calls inside its own
+loop; the turbulence table is extended here, before a step needs its samples (:meth:`WindModel.cover`).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from network.geo import enu_to_ned
+from network.jit import kernel
 
 _GRID_DT = 0.01  # s, turbulence sample spacing
 _CHUNK = 4096  # samples generated at a time
@@ -37,11 +40,20 @@ def _enu_to_ned3(v: Sequence[float]) -> tuple[float, float, float]:
     return float(n[0]), float(n[1]), float(n[2])
 
 
+@kernel
 def _low_altitude_factor(altitude_m: float) -> float:
     """``0.177 + 0.000823 h_ft`` of MIL-F-8785C for an altitude clamped to 3..300 m."""
     h = 300.0 if altitude_m >= 300.0 else (altitude_m if altitude_m > 3.0 else 3.0)  # NaN -> 3 m
     h_ft = h / 0.3048
     return 0.177 + 0.000823 * h_ft
+
+
+@kernel
+def _gust_factor(t_start: float, duration: float, t: float) -> float:
+    s = t - t_start
+    if s <= 0.0 or s >= duration:
+        return 0.0
+    return 0.5 * (1.0 - math.cos(2.0 * math.pi * s / duration))
 
 
 @dataclass(frozen=True)
@@ -62,10 +74,7 @@ class Gust:
 
     def factor(self, t: float) -> float:
         """``(1 - cos(2 pi s / D)) / 2`` for ``s = t - t_start`` in [0, D], else 0."""
-        s = t - self.t_start
-        if s <= 0.0 or s >= self.duration:
-            return 0.0
-        return 0.5 * (1.0 - math.cos(2.0 * math.pi * s / self.duration))
+        return _gust_factor(self.t_start, self.duration, t)
 
 
 class DrydenTurbulence:
@@ -91,10 +100,15 @@ class DrydenTurbulence:
         self._rng = np.random.default_rng(self.seed)
         self._samples = self._rng.standard_normal((1, 3))  # stationary start: x_0 ~ N(0, 1)
         self._zi = [np.array([self._a[i] * self._samples[0, i]]) for i in range(3)]
-        self._rows: list[tuple[float, float, float]] = [tuple(float(x) for x in self._samples[0])]
+        #: The unit-variance processes on the grid, one row per ``_GRID_DT`` from t = 0.
+        self.table = self._samples.astype(float)
 
-    def _extend(self, n_needed: int) -> None:
-        while len(self._rows) < n_needed:
+    def cover(self, t: float) -> None:
+        """Extend :attr:`table` so that it holds the samples time ``t`` interpolates between."""
+        n_needed = int(t / _GRID_DT) + 2 if t > 0.0 else 2
+        chunks = [self.table]
+        n = self.table.shape[0]
+        while n < n_needed:
             noise = self._rng.standard_normal((_CHUNK, 3))
             cols = []
             for i in range(3):
@@ -102,27 +116,69 @@ class DrydenTurbulence:
                 # x_k = a x_{k-1} + sqrt(1 - a^2) n_k; lfilter's state carries a * x_last across chunks.
                 y, self._zi[i] = lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], noise[:, i], zi=self._zi[i])
                 cols.append(y)
-            self._rows.extend(zip(*(c.tolist() for c in cols), strict=True))
+            chunks.append(np.stack(cols, axis=1))
+            n += _CHUNK
+        if len(chunks) > 1:
+            self.table = np.ascontiguousarray(np.concatenate(chunks))
 
     def unit(self, t: float) -> tuple[float, float, float]:
         """The unit-variance processes at time ``t`` (s, >= 0; negative times read the first sample)."""
-        if t <= 0.0:
-            return self._rows[0]
-        k = t / _GRID_DT
-        i = int(k)
-        rows = self._rows
-        if i + 2 > len(rows):
-            self._extend(i + 2)
-        f = k - i
-        a, b = rows[i], rows[i + 1]
-        return (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2]))
+        self.cover(t)
+        return _unit(self.table, t)
 
     def sample(self, t: float, altitude: float) -> tuple[float, float, float]:
         """Turbulence velocity (m/s NED) at time ``t`` and altitude ``altitude`` (m above ground)."""
-        s_h = self.intensity
-        s_w = s_h * _low_altitude_factor(altitude) ** 0.4
-        u, v, w = self.unit(t)
-        return s_h * u, s_h * v, s_w * w
+        self.cover(t)
+        return _turbulence(self.table, self.intensity, t, altitude)
+
+
+@kernel
+def _unit(table: np.ndarray, t: float) -> tuple[float, float, float]:
+    """The table's processes at time ``t``, linearly interpolated (``t <= 0``: the first row)."""
+    if t <= 0.0:
+        return table[0, 0], table[0, 1], table[0, 2]
+    k = t / _GRID_DT
+    i = int(k)
+    f = k - i
+    return (
+        table[i, 0] + f * (table[i + 1, 0] - table[i, 0]),
+        table[i, 1] + f * (table[i + 1, 1] - table[i, 1]),
+        table[i, 2] + f * (table[i + 1, 2] - table[i, 2]),
+    )
+
+
+@kernel
+def _turbulence(table: np.ndarray, intensity: float, t: float, altitude: float) -> tuple[float, float, float]:
+    """The unit processes scaled by the MIL-F-8785C intensities at ``altitude``."""
+    s_h = intensity
+    s_w = s_h * _low_altitude_factor(altitude) ** 0.4
+    u, v, w = _unit(table, t)
+    return s_h * u, s_h * v, s_w * w
+
+
+@kernel
+def wind_sample(
+    steady: np.ndarray, gusts: np.ndarray, table: np.ndarray, intensity: float, t: float, altitude: float
+) -> tuple[float, float, float]:
+    """The wind (m/s NED) of the module docstring: ``steady`` (3), ``gusts`` rows ``(t_start, duration,
+    amplitude n, e, d)``, turbulence from ``table`` at ``intensity`` (none when 0; the table must cover
+    ``t``, :meth:`WindModel.cover`)."""
+    wn, we, wd = steady[0], steady[1], steady[2]
+    for g in range(gusts.shape[0]):
+        f = _gust_factor(gusts[g, 0], gusts[g, 1], t)
+        if f != 0.0:
+            wn += f * gusts[g, 2]
+            we += f * gusts[g, 3]
+            wd += f * gusts[g, 4]
+    if intensity > 0.0:
+        tn, te, td = _turbulence(table, intensity, t, altitude)
+        wn += tn
+        we += te
+        wd += td
+    return wn, we, wd
+
+
+_NO_TURBULENCE = np.zeros((2, 3))
 
 
 class WindModel:
@@ -145,6 +201,12 @@ class WindModel:
         )
         if not (math.isfinite(turbulence_intensity) and turbulence_intensity >= 0.0):
             raise ValueError(f"turbulence intensity must be finite and >= 0, got {turbulence_intensity!r}")
+        #: The arrays of :func:`wind_sample`: steady (3), gusts (G, 5); the turbulence's intensity (0: none).
+        self.steady = np.array(steady, dtype=float)
+        self.gust_table = np.array(
+            [(g.t_start, g.duration, *g.amplitude_ned) for g in self.gusts], dtype=float
+        ).reshape(len(self.gusts), 5)
+        self.intensity = 0.0 if self.turbulence is None else self.turbulence.intensity
 
     @classmethod
     def from_spec(cls, spec: Any, vehicle_id: int | None = None) -> WindModel:
@@ -170,22 +232,20 @@ class WindModel:
         """True when the wind is zero everywhere and always."""
         return self.steady_ned == (0.0, 0.0, 0.0) and not self.gusts and self.turbulence is None
 
-    def sample(self, t: float, altitude: float) -> tuple[float, float, float]:
-        """Wind velocity (m/s NED) as plain floats: the fast path for the physics loop."""
-        wn, we, wd = self.steady_ned
-        for g in self.gusts:
-            f = g.factor(t)
-            if f != 0.0:
-                a = g.amplitude_ned
-                wn += f * a[0]
-                we += f * a[1]
-                wd += f * a[2]
+    @property
+    def table(self) -> np.ndarray:
+        """The turbulence's table (one zero row when there is none)."""
+        return _NO_TURBULENCE if self.turbulence is None else self.turbulence.table
+
+    def cover(self, t: float) -> None:
+        """Make :attr:`table` hold what :func:`wind_sample` needs up to time ``t``."""
         if self.turbulence is not None:
-            tn, te, td = self.turbulence.sample(t, altitude)
-            wn += tn
-            we += te
-            wd += td
-        return wn, we, wd
+            self.turbulence.cover(t)
+
+    def sample(self, t: float, altitude: float) -> tuple[float, float, float]:
+        """Wind velocity (m/s NED) as plain floats (:func:`wind_sample`)."""
+        self.cover(t)
+        return wind_sample(self.steady, self.gust_table, self.table, self.intensity, t, altitude)
 
     def velocity_ned(self, t: float, altitude: float) -> np.ndarray:
         """Wind velocity (m/s NED) at mission time ``t`` (s) and ``altitude`` (m above ground)."""
