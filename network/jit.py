@@ -29,6 +29,11 @@ _ROOT = Path(__file__).resolve().parents[1]
 #: Every module with a :func:`kernel`, relative to the repository root.
 KERNEL_MODULES = (
     "network/jit.py",
+    "network/topology/schedule.py",
+    "etc_agent/coordination/estimator.py",
+    "etc_agent/coordination/trigger.py",
+    "etc_agent/planning/bezier.py",
+    "etc_agent/coordination/flow.py",
     "sitl_vehicle/dynamics/physics.py",
     "sitl_vehicle/dynamics/wind.py",
     "sitl_vehicle/dynamics/guided_psc.py",

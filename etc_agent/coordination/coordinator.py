@@ -19,6 +19,8 @@ What it implements (paper, Section IV, and the project's readings of what it lea
 * the latest sample is sent when it is taken to every active out-neighbour, and to any other
   out-neighbour as soon as its edge becomes active (one resend per activation window, until one is sent
   with the edge still active ``edge_guard_s`` later); only the latest sample is ever sent;
+* the integration with the trigger is the compiled step of ``flow.py`` (the same for one agent in its
+  process and for the in-process fleet); the sending rules stay here;
 * robust mode (``refresh_s > 0``, beyond the paper): when the latest sample was last offered to an
   out-neighbour i more than ``refresh_s`` ago and the edge (i, me) is active, it is resent to i (one
   packet per refresh), so a receiver that lost it (gate loss, a partition, a restart) has it again within
@@ -28,20 +30,24 @@ What it implements (paper, Section IV, and the project's readings of what it lea
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from etc_agent.coordination import flow
 from etc_agent.coordination.estimator import EstimatorModel
-from etc_agent.coordination.law import Gains, alpha, gamma_ddot
+from etc_agent.coordination.law import Gains
 from etc_agent.coordination.trigger import Trigger
+from etc_agent.planning.bezier import Bezier
 from network.packet import Kind, Sample
 from network.topology.schedule import Schedule
 
 Vec3 = Sequence[float]
 #: gamma -> [p_d(gamma), p_d'(gamma)] as six numbers (etc_agent.planning.bezier.stacked_derivatives(path, 1)).
-PathJet = Callable[[float], np.ndarray]
+PathJet = Bezier
+#: Samples one call of the compiled step may take before it hands them over (it is then called again).
+SAMPLE_BUFFER = 8
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,29 @@ class Coordinator:
         self._offered_window: dict[int, int] = {}
         self._offered_at: dict[int, float] = {}  # when the latest sample was last offered to i
         self._meas = Measurement(0.0, tuple(pd_jet(cfg.gamma0)[:3].tolist()), (0.0, 0.0, 0.0))
+        # The compiled step's arrays (flow.py): state, measurement, estimates by id, in-neighbours per
+        # digraph, constants, path, work space.
+        self._state = np.zeros(flow.STATE_SIZE)
+        self._meas_arr = np.zeros(7)
+        self._est = np.zeros((max([cfg.vid, *ids]) + 1, 3))
+        for j, e in self.estimates.items():
+            self._est[j] = e.t_k, e.gamma, e.gamma_dot
+        tb = schedule.tables()
+        held = [d.in_neighbours(cfg.vid) for d in schedule.digraphs_held()]
+        self._nbrs = np.zeros((len(held), max([1, *map(len, held)])), dtype=np.int64)
+        for d, ns in enumerate(held):
+            self._nbrs[d, : len(ns)] = ns
+        self._n_nbrs = np.array([len(ns) for ns in held], dtype=np.int64)
+        est = cfg.estimator
+        self._law = np.array(
+            [cfg.gains.a, cfg.gains.b, cfg.gains.eta, est.k, est.t_f, cfg.substep_s, cfg.event_tol_s]
+        )
+        self._pace = est.pace.arrays
+        self._trig = cfg.trigger.params()
+        self._sched = (tb.kind, tb.slot_s, tb.times, tb.n_digraphs)
+        self._path = pd_jet.kernel_arrays()
+        self._jet = np.zeros(pd_jet.dim)
+        self._samples = np.zeros((SAMPLE_BUFFER, 3))
 
     # -- inputs -----------------------------------------------------------------------------------
     def receive(self, s: Sample) -> bool:
@@ -117,6 +146,7 @@ class Coordinator:
         if prev is None or s.seq <= prev.seq:
             return False
         self.estimates[s.sender] = s
+        self._est[s.sender] = s.t_k, s.gamma, s.gamma_dot
         return True
 
     def reset_to(self, t: float, gamma: float, gamma_dot: float, seq: int) -> None:
@@ -155,34 +185,31 @@ class Coordinator:
 
     # -- the step ---------------------------------------------------------------------------------
     def advance(self, t_end: float, meas: Measurement) -> StepResult:
-        """Integrate to ``t_end`` with the measurement ``meas``; return the samples taken and the
-        transmissions to publish at ``t_end``."""
+        """Integrate to ``t_end`` with the measurement ``meas`` (``flow.advance``); return the samples
+        taken and the transmissions to publish at ``t_end``."""
         self._meas = meas
         out = StepResult()
-        cfg = self.cfg
-        sched = self.schedule
-        trig = cfg.trigger
-        pace = cfg.estimator.pace
-        while self.t < t_end - 1e-12 and not self.arrived:
-            t0 = self.t
-            grid = (math.floor(t0 / cfg.substep_s + 1e-9) + 1) * cfg.substep_s
-            t1 = min(t_end, grid, sched.next_switch(t0), trig.next_forced(t0))
-            for tb in pace.breaks_between(t0, t1):
-                t1 = min(t1, tb)
-            nbrs = sched.in_neighbours(cfg.vid, t0)
-            g1, gd1 = self._rk4(t0, t1 - t0, nbrs)
-            if trig.event_driven and trig.fires(self._error(t1, g1), t1):
-                tau = self._locate_event(t0, t1, nbrs)
-                self.gamma, self.gamma_dot = self._rk4(t0, tau - t0, nbrs)
-                self.t = tau
-                out.samples.append(self._take_sample(tau))
-                continue
-            self.gamma, self.gamma_dot, self.t = g1, gd1, t1
-            if not trig.event_driven and abs(trig.next_forced(t1 - 1e-6) - t1) < 1e-9:
-                out.samples.append(self._take_sample(t1))
-        if self.arrived:
-            self.t = max(self.t, t_end)
-        self.gamma_ddot = self._rhs(self.t, self.gamma, self.gamma_dot, sched.in_neighbours(cfg.vid, self.t))
+        st, m, own = self._state, self._meas_arr, self.own
+        st[flow.S_T], st[flow.S_GAMMA], st[flow.S_GAMMA_DOT] = self.t, self.gamma, self.gamma_dot
+        st[flow.S_OWN], st[flow.S_OWN + 1], st[flow.S_OWN + 2] = own.t_k, own.gamma, own.gamma_dot
+        m[0] = meas.t
+        m[1:4] = meas.position
+        m[4:7] = meas.velocity
+        done = False
+        while not done:
+            n, done = flow.advance(
+                st, float(t_end), m, self._est, self._nbrs, self._n_nbrs, self._law, self._pace, self._trig,
+                self._sched, self._path, self._jet, self._samples,
+            )  # fmt: skip
+            for k in range(n):
+                self.t, self.gamma, self.gamma_dot = (float(x) for x in self._samples[k])
+                out.samples.append(self._take_sample(self.t))
+        self.t, self.gamma, self.gamma_dot = (
+            float(st[flow.S_T]),
+            float(st[flow.S_GAMMA]),
+            float(st[flow.S_GAMMA_DOT]),
+        )
+        self.gamma_ddot, self.alpha = float(st[flow.S_GAMMA_DDOT]), float(st[flow.S_ALPHA])
         out.transmissions = self._transmissions(t_end)
         return out
 
@@ -192,59 +219,6 @@ class Coordinator:
         sends to), in increasing order: the receivers the sending rule may owe a sample to."""
         outs = self.schedule.union_digraph().out_neighbours(self.cfg.vid)
         return tuple(i for i in outs if i in ids)
-
-    def _error(self, t: float, gamma: float) -> float:
-        return self.cfg.estimator.propagate(self.own, t)[0] - gamma
-
-    def _rhs(self, t: float, g: float, gd: float, nbrs: tuple[int, ...]) -> float:
-        cfg, m = self.cfg, self._meas
-        est = cfg.estimator
-        dt = t - m.t
-        p, v = m.position, m.velocity
-        r = self.pd_jet(g).tolist()
-        e_pf = (p[0] + v[0] * dt - r[0], p[1] + v[1] * dt - r[1], p[2] + v[2] * dt - r[2])
-        self.alpha = alpha(r[3:6], e_pf, cfg.gains.eta)
-        ests = [est.propagate(self.estimates[j], t)[0] for j in nbrs]
-        return gamma_ddot(g, gd, est.desired_pace(t, g), ests, self.alpha, cfg.gains)
-
-    def _rk4(self, t0: float, h: float, nbrs: tuple[int, ...]) -> tuple[float, float]:
-        """One RK4 step of (gamma, gamma') from the current state; clamps to gamma' >= 0, gamma <= t_f."""
-        g, gd = self.gamma, self.gamma_dot
-        if h <= 0.0:
-            return g, gd
-        t_f = self.cfg.estimator.t_f
-        k1g, k1v = gd, self._rhs(t0, g, gd, nbrs)
-        k2g, k2v = (
-            gd + 0.5 * h * k1v,
-            self._rhs(t0 + 0.5 * h, min(g + 0.5 * h * k1g, t_f), gd + 0.5 * h * k1v, nbrs),
-        )
-        k3g, k3v = (
-            gd + 0.5 * h * k2v,
-            self._rhs(t0 + 0.5 * h, min(g + 0.5 * h * k2g, t_f), gd + 0.5 * h * k2v, nbrs),
-        )
-        k4g, k4v = gd + h * k3v, self._rhs(t0 + h, min(g + h * k3g, t_f), gd + h * k3v, nbrs)
-        g1 = g + h / 6.0 * (k1g + 2 * k2g + 2 * k3g + k4g)
-        gd1 = gd + h / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
-        gd1 = max(gd1, 0.0)
-        g1 = max(g1, g)
-        if g1 >= t_f:
-            return t_f, 0.0
-        return g1, gd1
-
-    def _locate_event(self, t0: float, t1: float, nbrs: tuple[int, ...]) -> float:
-        """A tau in (t0, t1] (to event_tol_s) where the trigger fires along the RK4 flow, by bisection
-        from a sub-step whose end fires: the first one when the error crosses the threshold once in it
-        (sub-steps are at most ``substep_s`` long, so only a shorter excursion could hide an earlier one)."""
-        lo, hi = t0, t1
-        trig = self.cfg.trigger
-        while hi - lo > self.cfg.event_tol_s:
-            mid = 0.5 * (lo + hi)
-            g, _ = self._rk4(t0, mid - t0, nbrs)
-            if trig.fires(self._error(mid, g), mid):
-                hi = mid
-            else:
-                lo = mid
-        return hi
 
     def _take_sample(self, t: float) -> Sample:
         self.seq += 1

@@ -17,16 +17,45 @@ on each piece of constant pace (``w`` jumps by ``gd'_old - gd'_new`` at a pace c
 so ``[z, w](t) = exp(M s) [z, w](t_k)`` exactly.  For ``k = 0`` this is the paper's closed form
 ``ghat' = c + (g'_k - c) e^{-bs}``, ``ghat = g_k + c s + (g'_k - c)(1 - e^{-bs})/b``.
 
-The same function with the same inputs gives the same floats at the sender and at every receiver.
+The same function with the same inputs gives the same floats at the sender and at every receiver: the
+propagation is one compiled kernel (:func:`propagate`, ``network.jit``) that the methods here and the
+coordination step's kernel call alike.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from network.jit import kernel
 from network.packet import Sample
+
+
+@kernel
+def pace_piece(starts: np.ndarray, t: float) -> int:
+    """The piece of the pace holding at ``t``."""
+    if starts.shape[0] == 1:
+        return 0
+    return max(0, np.searchsorted(starts, t, side="right") - 1)
+
+
+@kernel
+def pace_reference(starts: np.ndarray, values: np.ndarray, refs: np.ndarray, t: float) -> float:
+    """gamma_ref(t) (``refs``: gamma_ref at each piece start)."""
+    k = pace_piece(starts, t)
+    return refs[k] + values[k] * (t - starts[k])
+
+
+@kernel
+def desired_pace(
+    k_reg: float, starts: np.ndarray, values: np.ndarray, refs: np.ndarray, t: float, gamma: float
+) -> float:
+    """gd'_i(t) = gd'(t) + k (gamma_ref(t) - gamma_i): the paper's gd' when k = 0."""
+    if k_reg == 0.0:
+        return values[pace_piece(starts, t)]
+    return values[pace_piece(starts, t)] + k_reg * (pace_reference(starts, values, refs, t) - gamma)
 
 
 @dataclass(frozen=True)
@@ -49,11 +78,12 @@ class Pace:
         for k in range(1, len(self.starts)):
             refs.append(refs[-1] + self.values[k - 1] * (self.starts[k] - self.starts[k - 1]))
         object.__setattr__(self, "_refs", tuple(refs))
+        #: starts, values, refs as the kernels read them
+        arrays = tuple(np.array(x, dtype=float) for x in (self.starts, self.values, refs))
+        object.__setattr__(self, "arrays", arrays)
 
     def piece(self, t: float) -> int:
-        if len(self.starts) == 1:
-            return 0
-        return max(0, bisect.bisect_right(self.starts, t) - 1)
+        return int(pace_piece(self.arrays[0], float(t)))  # type: ignore[attr-defined]
 
     def value(self, t: float) -> float:
         """gd'(t)."""
@@ -61,14 +91,14 @@ class Pace:
 
     def reference(self, t: float) -> float:
         """gamma_ref(t) = gamma0 + int_0^t gd'(s) ds: where gamma would be if all went to plan."""
-        k = self.piece(t)
-        return self._refs[k] + self.values[k] * (t - self.starts[k])  # type: ignore[attr-defined]
+        return float(pace_reference(*self.arrays, float(t)))  # type: ignore[attr-defined]
 
     def breaks_between(self, t0: float, t1: float) -> list[float]:
         """Pace changes in the open interval (t0, t1)."""
         return [s for s in self.starts[1:] if t0 < s < t1]
 
 
+@kernel
 def _expm2(b: float, k: float, s: float) -> tuple[float, float, float, float]:
     """exp(M s) for M = [[0, 1], [-b k, -b]], as (m00, m01, m10, m11), stable for large s."""
     if k == 0.0:
@@ -98,6 +128,48 @@ def _expm2(b: float, k: float, s: float) -> tuple[float, float, float, float]:
     return e * (1.0 - half * s), e * s, e * (-b * k) * s, e * (1.0 + (-b - half) * s)
 
 
+@kernel
+def propagate(
+    b: float, k: float, t_f: float, starts: np.ndarray, values: np.ndarray, refs: np.ndarray, t0: float,
+    g0: float, gd0: float, t: float,
+) -> tuple[float, float]:  # fmt: skip
+    """(ghat(t), ghat'(t)) from the sample ``(t0, g0, gd0)`` (the module docstring's closed form, piece
+    by piece across the pace changes in (t0, t), held at ``t_f``); ``t <= t0`` returns the sample."""
+    if t <= t0:
+        return g0, gd0
+    k0 = pace_piece(starts, t0)
+    c = values[k0]
+    z = g0 - (refs[k0] + c * (t0 - starts[k0]))
+    w = gd0 - c
+    if k0 + 1 == starts.shape[0] or starts[k0 + 1] >= t:  # one piece: no pace change inside
+        if k == 0.0:  # exp(M s) = [[1, (1 - e)/b], [0, e]], e = exp(-b s)
+            e = math.exp(-b * (t - t0))
+            z, w = z + (1.0 - e) / b * w, e * w
+        else:
+            m00, m01, m10, m11 = _expm2(b, k, t - t0)
+            z, w = m00 * z + m01 * w, m10 * z + m11 * w
+        g = z + pace_reference(starts, values, refs, t)
+        gd = w + c
+    else:
+        ta = t0
+        for i in range(1, starts.shape[0] + 1):
+            if i < starts.shape[0] and not (t0 < starts[i] < t):
+                continue
+            tb = starts[i] if i < starts.shape[0] else t
+            m00, m01, m10, m11 = _expm2(b, k, tb - ta)
+            z, w = m00 * z + m01 * w, m10 * z + m11 * w
+            if tb < t:  # a pace change: w is relative to the new pace
+                c_new = values[pace_piece(starts, tb)]
+                w += c - c_new
+                c = c_new
+            ta = tb
+        g = z + pace_reference(starts, values, refs, t)
+        gd = w + c
+    if g >= t_f:
+        return t_f, 0.0
+    return g, gd
+
+
 @dataclass(frozen=True)
 class EstimatorModel:
     """The dynamics every agent propagates from a sample: gain ``b``, regulation gain ``k``, the pace,
@@ -110,44 +182,11 @@ class EstimatorModel:
 
     def desired_pace(self, t: float, gamma: float) -> float:
         """gd'_i(t) = gd'(t) + k (gamma_ref(t) - gamma_i): the paper's gd' when k = 0."""
-        if self.k == 0.0:
-            return self.pace.value(t)
-        return self.pace.value(t) + self.k * (self.pace.reference(t) - gamma)
+        return float(desired_pace(float(self.k), *self.pace.arrays, float(t), float(gamma)))  # type: ignore[attr-defined]
 
     def propagate(self, s: Sample, t: float) -> tuple[float, float]:
         """(ghat(t), ghat'(t)) from sample ``s``; ``t >= s.t_k`` (earlier t returns the sample)."""
-        t0 = s.t_k
-        if t <= t0:
-            return s.gamma, s.gamma_dot
-        pace = self.pace
-        k0 = pace.piece(t0)
-        start, c, ref = pace.starts[k0], pace.values[k0], pace._refs[k0]  # type: ignore[attr-defined]
-        z = s.gamma - (ref + c * (t0 - start))
-        w = s.gamma_dot - c
-        if k0 + 1 == len(pace.starts) or pace.starts[k0 + 1] >= t:  # one piece: no pace change inside
-            if self.k == 0.0:  # exp(M s) = [[1, (1 - e)/b], [0, e]], e = exp(-b s)
-                e = math.exp(-self.b * (t - t0))
-                z, w = z + (1.0 - e) / self.b * w, e * w
-            else:
-                m00, m01, m10, m11 = _expm2(self.b, self.k, t - t0)
-                z, w = m00 * z + m01 * w, m10 * z + m11 * w
-            g = z + pace.reference(t)
-            gd = w + c
-        else:
-            g, gd = self._propagate_pieces(z, w, c, t0, t)
-        if g >= self.t_f:
-            return self.t_f, 0.0
-        return g, gd
-
-    def _propagate_pieces(self, z: float, w: float, c: float, t0: float, t: float) -> tuple[float, float]:
-        """(ghat, ghat') at ``t`` from (z, w) at ``t0`` across the pace changes in (t0, t)."""
-        pace = self.pace
-        for tb in (*pace.breaks_between(t0, t), t):
-            m00, m01, m10, m11 = _expm2(self.b, self.k, tb - t0)
-            z, w = m00 * z + m01 * w, m10 * z + m11 * w
-            if tb < t:  # a pace change: w is relative to the new pace
-                c_new = pace.value(tb)
-                w += c - c_new
-                c = c_new
-            t0 = tb
-        return z + pace.reference(t), w + c
+        return propagate(
+            float(self.b), float(self.k), float(self.t_f), *self.pace.arrays,  # type: ignore[attr-defined]
+            float(s.t_k), float(s.gamma), float(s.gamma_dot), float(t),
+        )  # fmt: skip

@@ -3,14 +3,16 @@
     alpha_i   = pd'(gamma_i) . e_PF,i / (|pd'(gamma_i)| + eta)                             (eq. alpha)
     gamma_i'' = -b (gamma_i' - gd'_i) - a sum_{j in N_i(t)} (gamma_i - ghat_j) + alpha_i     (eq. dyn1)
 
-``gd'_i`` is the desired pace (the paper's gd'(t), or its regulated version, see ``estimator``).
+``gd'_i`` is the desired pace (the paper's gd'(t), or its regulated version, see ``estimator``).  Both
+are kernels (``network.jit``) on floats, which the compiled coordination step (``flow.py``) calls.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
+
+from network.jit import kernel
 
 
 @dataclass(frozen=True)
@@ -23,18 +25,16 @@ class Gains:
     eta: float
 
 
-def alpha(pd_dot: Sequence[float], e_pf: Sequence[float], eta: float) -> float:
-    """Path-following coupling (eq. alpha): positive when the vehicle is ahead of its desired point."""
-    dot = pd_dot[0] * e_pf[0] + pd_dot[1] * e_pf[1] + pd_dot[2] * e_pf[2]
-    norm = math.sqrt(pd_dot[0] ** 2 + pd_dot[1] ** 2 + pd_dot[2] ** 2)
+@kernel
+def alpha(dx: float, dy: float, dz: float, ex: float, ey: float, ez: float, eta: float) -> float:
+    """Path-following coupling (eq. alpha) of ``pd' = (dx, dy, dz)`` and ``e_PF = (ex, ey, ez)``: positive
+    when the vehicle is ahead of its desired point."""
+    dot = dx * ex + dy * ey + dz * ez
+    norm = math.sqrt(dx**2 + dy**2 + dz**2)
     return dot / (norm + eta)
 
 
-def gamma_ddot(
-    gamma: float, gamma_dot: float, pace_i: float, estimates: Sequence[float], alpha_i: float, g: Gains
-) -> float:
-    """Right-hand side of eq. dyn1 given the in-neighbours' estimates ``ghat_j``."""
-    coupling = 0.0
-    for gh in estimates:
-        coupling += gamma - gh
-    return -g.b * (gamma_dot - pace_i) - g.a * coupling + alpha_i
+@kernel
+def gamma_ddot(gamma_dot: float, pace_i: float, coupling: float, alpha_i: float, a: float, b: float) -> float:
+    """Right-hand side of eq. dyn1 given ``coupling = sum_{j in N_i} (gamma_i - ghat_j)``."""
+    return -b * (gamma_dot - pace_i) - a * coupling + alpha_i

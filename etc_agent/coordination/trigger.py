@@ -6,7 +6,9 @@
 * :class:`PeriodicTrigger` (the continuous-communication baseline): sample at every ``k / rate_hz``.
 
 Both go through the same coordinator: a trigger says whether a sample is due given the estimation error
-(``fires``), and which instants the integrator must land on (``next_forced``).
+(``fires``), and which instants the integrator must land on (``next_forced``).  Both rules are kernels
+(:func:`trigger_fires`, :func:`trigger_next_forced`, ``network.jit``) on the trigger's :meth:`params`,
+which the compiled coordination step calls too.
 """
 
 from __future__ import annotations
@@ -14,7 +16,36 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from network.jit import kernel
 from network.scenario import Threshold
+
+#: ``params()``: kind (EVENT or PERIODIC), c1, c2, lambda_h, rate_hz.
+EVENT, PERIODIC = 0.0, 1.0
+
+
+@kernel
+def threshold(c1: float, c2: float, lambda_h: float, t: float) -> float:
+    """h(t) = c1 + c2 exp(-lambda_h t)."""
+    return c1 + c2 * math.exp(-lambda_h * t) if c2 else c1
+
+
+@kernel
+def trigger_fires(params: np.ndarray, e: float, t: float) -> bool:
+    """The event rule ``|e| > h(t)``; never for the periodic baseline."""
+    if params[0] != EVENT:
+        return False
+    return abs(e) > threshold(params[1], params[2], params[3], t)
+
+
+@kernel
+def trigger_next_forced(params: np.ndarray, t: float) -> float:
+    """The first sampling instant ``k / rate_hz`` strictly after t (periodic); ``inf`` for events."""
+    if params[0] != PERIODIC:
+        return math.inf
+    rate = params[4]
+    return (math.floor(t * rate + 1e-9) + 1) / rate
 
 
 @dataclass(frozen=True)
@@ -33,10 +64,13 @@ class EventTrigger:
 
     def h(self, t: float) -> float:
         """Threshold h(t) = c1 + c2 exp(-lambda_h t)."""
-        return self.c1 + self.c2 * math.exp(-self.lambda_h * t) if self.c2 else self.c1
+        return float(threshold(float(self.c1), float(self.c2), float(self.lambda_h), float(t)))
+
+    def params(self) -> np.ndarray:
+        return np.array([EVENT, self.c1, self.c2, self.lambda_h, 0.0])
 
     def fires(self, e: float, t: float) -> bool:
-        return abs(e) > self.h(t)
+        return bool(trigger_fires(self.params(), float(e), float(t)))
 
     def next_forced(self, t: float) -> float:
         return math.inf
@@ -54,12 +88,15 @@ class PeriodicTrigger:
         if not self.rate_hz > 0:
             raise ValueError(f"periodic rate must be > 0 Hz, got {self.rate_hz}")
 
+    def params(self) -> np.ndarray:
+        return np.array([PERIODIC, 0.0, 0.0, 0.0, self.rate_hz])
+
     def fires(self, e: float, t: float) -> bool:
         return False
 
     def next_forced(self, t: float) -> float:
         """The first sampling instant k / rate_hz strictly after t."""
-        return (math.floor(t * self.rate_hz + 1e-9) + 1) / self.rate_hz
+        return float(trigger_next_forced(self.params(), float(t)))
 
     @property
     def event_driven(self) -> bool:

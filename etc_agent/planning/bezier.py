@@ -29,6 +29,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.special import comb
 
+from network.jit import kernel
+
 
 def bernstein_basis(degree: int, s: np.ndarray | float) -> np.ndarray:
     """Bernstein basis matrix ``B[i, k] = B_k^degree(s_i)`` (shape ``(len(s), degree + 1)``)."""
@@ -69,6 +71,35 @@ def _taylor_coefficients(p: np.ndarray) -> np.ndarray:
         scale *= (m - j) / (j + 1)
         d = np.diff(d, axis=0)
     return np.array(rows)
+
+
+@kernel
+def bezier_into(
+    p: np.ndarray, taylor: np.ndarray, comb_k: np.ndarray, k: np.ndarray, mk: np.ndarray, t0: float,
+    inv_dt: float, t: float, out: np.ndarray,
+) -> None:  # fmt: skip
+    """``out = p(t)`` for the curve with control points ``p`` over ``[t0, t0 + 1 / inv_dt]``: the end points
+    exactly, the Taylor form about the middle with coefficients ``taylor`` (when it has rows), else the
+    Bernstein form (``comb_k`` = C(m, k), ``k`` = 0..m, ``mk`` = m - k, as floats)."""
+    s = (t - t0) * inv_dt
+    d = p.shape[1]
+    if s == 0.0 or s == 1.0:  # the end points exactly, as the Bernstein form gives them
+        row = 0 if s == 0.0 else p.shape[0] - 1
+        for c in range(d):
+            out[c] = p[row, c]
+        return
+    out[:d] = 0.0
+    if taylor.shape[0] > 0:
+        x = s - 0.5
+        for j in range(taylor.shape[0]):
+            w = x ** k[j]
+            for c in range(d):
+                out[c] += w * taylor[j, c]
+        return
+    for j in range(p.shape[0]):
+        w = comb_k[j] * s ** k[j] * (1.0 - s) ** mk[j]
+        for c in range(d):
+            out[c] += w * p[j, c]
 
 
 class Bezier:
@@ -125,16 +156,20 @@ class Bezier:
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         """``p(t)``: shape ``(d,)`` for a scalar ``t``, ``(len(t), d)`` for a vector of times."""
         if isinstance(t, float | int) or np.ndim(t) == 0:
-            s = (float(t) - self.t0) * self._inv_dt
-            if s == 0.0 or s == 1.0:  # the end points exactly, as the Bernstein form gives them
-                return self._p[0 if s == 0.0 else -1].copy()
-            if self._mk.shape[0] <= TAYLOR_MAX_DEGREE + 1:
-                if self._taylor is None:
-                    self._taylor = _taylor_coefficients(self._p)
-                return np.dot((s - 0.5) ** self._k, self._taylor)
-            return (self._comb * s**self._k * (1.0 - s) ** self._mk) @ self._p
+            out = np.empty(self._p.shape[1])
+            bezier_into(*self.kernel_arrays(), float(t), out)
+            return out
         s = (np.asarray(t, dtype=float) - self.t0) * self._inv_dt
         return bernstein_basis(self.degree, s) @ self._p
+
+    def kernel_arrays(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, float]:
+        """The arguments of :func:`bezier_into` before ``t`` (the scalar evaluation)."""
+        if self._taylor is None:
+            low = self._mk.shape[0] <= TAYLOR_MAX_DEGREE + 1
+            self._taylor = _taylor_coefficients(self._p) if low else np.zeros((0, self._p.shape[1]))
+        return self._p, self._taylor, self._comb, self._k, self._mk, self.t0, self._inv_dt
 
     def basis(self, t: float | np.ndarray) -> np.ndarray:
         """The Bernstein basis matrix at times ``t``, so that ``self(t) == self.basis(t) @ P``."""

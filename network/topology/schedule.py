@@ -6,20 +6,63 @@ Convention of the paper (Section II): an edge ``(i, j)`` means information flows
 A schedule holds each digraph on a half-open interval ``[s_k, s_{k+1})``.  ``PeriodicSchedule`` cycles
 through digraphs in slots of equal length (the paper's D1 -> D2 -> D3 every 0.03 s); ``TimedSchedule``
 switches at listed instants.  Switch instants are computed in one way only (:meth:`Schedule.switch_time`)
-so that an integrator that lands on them and a lookup at them agree exactly.
+so that an integrator that lands on them and a lookup at them agree exactly.  The lookups are kernels
+(``network.jit``: :func:`schedule_index`, :func:`switch_instant`, :func:`digraph_slot`) on the schedule's
+:meth:`Schedule.tables`, which the compiled coordination step calls too.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from network.jit import kernel
+
 Edge = tuple[int, int]
 _EPS = 1e-9
+#: Kinds of :class:`ScheduleTables`.
+PERIODIC, TIMED = 0, 1
+
+
+@dataclass(frozen=True)
+class ScheduleTables:
+    """A schedule as the kernels read it: ``kind``, the slot (periodic), the change times (timed, else
+    empty) and the number of digraphs."""
+
+    kind: int
+    slot_s: float
+    times: np.ndarray
+    n_digraphs: int
+
+
+@kernel
+def schedule_index(kind: int, slot_s: float, times: np.ndarray, t: float) -> int:
+    """The index of the digraph holding at ``t`` (a switch within 1e-9, of a slot or of a second, counts
+    as passed)."""
+    if kind == PERIODIC:
+        return math.floor(t / slot_s + _EPS)
+    return max(0, np.searchsorted(times, t + _EPS, side="right") - 1)
+
+
+@kernel
+def switch_instant(kind: int, slot_s: float, times: np.ndarray, k: int) -> float:
+    """When digraph ``k`` starts (``inf``: never)."""
+    if kind == PERIODIC:
+        return k * slot_s
+    if k <= 0:
+        return 0.0
+    return times[k] if k < times.shape[0] else math.inf
+
+
+@kernel
+def digraph_slot(kind: int, n_digraphs: int, k: int) -> int:
+    """The digraph (0 .. n_digraphs - 1) of index ``k``: the cycle's, or the last one held forever."""
+    if kind == PERIODIC:
+        return k % n_digraphs
+    return min(k, n_digraphs - 1)
 
 
 @dataclass(frozen=True)
@@ -63,14 +106,29 @@ class Schedule:
     n: int
 
     # -- to be provided by subclasses -------------------------------------------------------------
-    def index_at(self, t: float) -> int:
+    def tables(self) -> ScheduleTables:
         raise NotImplementedError
+
+    def digraphs_held(self) -> tuple[Digraph, ...]:
+        """The digraphs, in the order :func:`digraph_slot` numbers them."""
+        raise NotImplementedError
+
+    def max_lookahead(self) -> int:
+        """How many consecutive digraphs to scan before an edge is known never to come back."""
+        return len(self.digraphs_held()) + 1
+
+    # -- the lookups ------------------------------------------------------------------------------
+    def index_at(self, t: float) -> int:
+        tb = self.tables()
+        return int(schedule_index(tb.kind, tb.slot_s, tb.times, float(t)))
 
     def switch_time(self, k: int) -> float:
-        raise NotImplementedError
+        tb = self.tables()
+        return float(switch_instant(tb.kind, tb.slot_s, tb.times, int(k)))
 
     def digraph_of(self, k: int) -> Digraph:
-        raise NotImplementedError
+        tb = self.tables()
+        return self.digraphs_held()[digraph_slot(tb.kind, tb.n_digraphs, int(k))]
 
     # -- derived ----------------------------------------------------------------------------------
     def digraph_at(self, t: float) -> Digraph:
@@ -131,9 +189,8 @@ class Schedule:
                 return None
         return None
 
-    def max_lookahead(self) -> int:
-        """How many consecutive digraphs to scan before an edge is known never to come back."""
-        raise NotImplementedError
+
+_NO_TIMES = np.zeros(0)
 
 
 @dataclass(frozen=True)
@@ -152,21 +209,19 @@ class PeriodicSchedule(Schedule):
             if d.n != self.n:
                 raise ValueError(f"digraph on {d.n} nodes in a schedule of {self.n}")
 
+        object.__setattr__(
+            self, "_tables", ScheduleTables(PERIODIC, float(self.slot_s), _NO_TIMES, len(self.digraphs))
+        )
+
     @property
     def period(self) -> float:
         return self.slot_s * len(self.digraphs)
 
-    def index_at(self, t: float) -> int:
-        return math.floor(t / self.slot_s + _EPS)
+    def tables(self) -> ScheduleTables:
+        return self._tables  # type: ignore[attr-defined]
 
-    def switch_time(self, k: int) -> float:
-        return k * self.slot_s
-
-    def digraph_of(self, k: int) -> Digraph:
-        return self.digraphs[k % len(self.digraphs)]
-
-    def max_lookahead(self) -> int:
-        return len(self.digraphs) + 1
+    def digraphs_held(self) -> tuple[Digraph, ...]:
+        return self.digraphs
 
 
 @dataclass(frozen=True)
@@ -186,17 +241,11 @@ class TimedSchedule(Schedule):
         for d in self.digraphs:
             if d.n != self.n:
                 raise ValueError(f"digraph on {d.n} nodes in a schedule of {self.n}")
+        times = np.array(self.times, dtype=float)
+        object.__setattr__(self, "_tables", ScheduleTables(TIMED, 0.0, times, len(self.digraphs)))
 
-    def index_at(self, t: float) -> int:
-        return max(0, bisect.bisect_right(self.times, t + _EPS) - 1)
+    def tables(self) -> ScheduleTables:
+        return self._tables  # type: ignore[attr-defined]
 
-    def switch_time(self, k: int) -> float:
-        if k <= 0:
-            return 0.0
-        return self.times[k] if k < len(self.times) else math.inf
-
-    def digraph_of(self, k: int) -> Digraph:
-        return self.digraphs[min(k, len(self.digraphs) - 1)]
-
-    def max_lookahead(self) -> int:
-        return len(self.digraphs) + 1
+    def digraphs_held(self) -> tuple[Digraph, ...]:
+        return self.digraphs
