@@ -32,6 +32,7 @@ KERNEL_MODULES = (
     "network/topology/schedule.py",
     "etc_agent/coordination/estimator.py",
     "etc_agent/coordination/trigger.py",
+    "etc_agent/coordination/law.py",
     "etc_agent/planning/bezier.py",
     "etc_agent/coordination/flow.py",
     "sitl_vehicle/dynamics/physics.py",

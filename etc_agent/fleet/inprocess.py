@@ -190,6 +190,7 @@ class SitlVehicleModel:
         self, vehicle: Vehicle, home_enu: np.ndarray, start_enu: np.ndarray, t0: float = 0.0
     ) -> None:
         self.frame = LocalFrame(np.asarray(home_enu, dtype=float))
+        self._origin = tuple(self.frame.origin_enu.tolist())
         self.v = vehicle
         self.v.wind_time_offset = t0
         a = self.v.airframe
@@ -209,9 +210,13 @@ class SitlVehicleModel:
         return self.frame.position_to_enu(self.v.position_ned), self.frame.vector_to_enu(self.v.velocity_ned)
 
     def command(self, sp: SetpointENU, t: float) -> None:
-        f = self.frame
+        # LocalFrame's conversions on plain floats (the same arithmetic; a tick's hot path)
+        oe, on, ou = self._origin
+        pe, pn, pu = sp.pos.tolist()
+        ve, vn, vu = sp.vel.tolist()
+        ae, an, au = sp.acc.tolist()
         self.v.set_setpoint(
-            VSetpoint(pos=f.position_to_ned(sp.pos), vel=f.vector_to_ned(sp.vel), acc=f.vector_to_ned(sp.acc))
+            VSetpoint(pos=(pn - on, pe - oe, -(pu - ou)), vel=(vn, ve, -vu), acc=(an, ae, -au))
         )
 
 

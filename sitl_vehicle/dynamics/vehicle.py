@@ -188,40 +188,33 @@ class Vehicle:
 
     @property
     def position_ned(self) -> np.ndarray:
-        b = self.physics
-        return np.array([b.px, b.py, b.pz])
+        return self.physics.state[bk.PX : bk.PZ + 1].copy()
 
     @property
     def velocity_ned(self) -> np.ndarray:
-        b = self.physics
-        return np.array([b.vx, b.vy, b.vz])
+        return self.physics.state[bk.VX : bk.VZ + 1].copy()
 
     @property
     def acceleration_ned(self) -> np.ndarray:
-        b = self.physics
-        return np.array([b.ax, b.ay, b.az])
+        return self.physics.state[bk.AX : bk.AZ + 1].copy()
 
     @property
     def quaternion(self) -> np.ndarray:
-        b = self.physics
-        return np.array([b.qw, b.qx, b.qy, b.qz])
+        return self.physics.state[bk.QW : bk.QZ + 1].copy()
 
     @property
     def euler(self) -> tuple[float, float, float]:
         """(roll, pitch, yaw) rad."""
-        b = self.physics
-        return euler_from_quaternion(b.qw, b.qx, b.qy, b.qz)
+        return euler_from_quaternion(*self.physics.state[bk.QW : bk.QZ + 1].tolist())
 
     @property
     def angular_velocity(self) -> np.ndarray:
-        b = self.physics
-        return np.array([b.p, b.q, b.r])
+        return self.physics.state[bk.P : bk.R + 1].copy()
 
     @property
     def motor_outputs(self) -> np.ndarray:
         """The four motors' (lagged) commands, 0..1."""
-        b = self.physics
-        return np.array([b.m1, b.m2, b.m3, b.m4])
+        return self.physics.state[bk.M1 : bk.M4 + 1].copy()
 
     def healthy(self) -> tuple[bool, str]:
         """``(True, "")`` or ``(False, reason)``: non-finite state, tilted on the ground, crashed."""
