@@ -1,14 +1,16 @@
 """How the cost grows with the number of vehicles: N in process, and the largest N the multi-process
 fleet holds at speedup 1 with its loop deadlines met.
 
-    .venv/bin/python bench/scaling.py [--n 5,10,20,50] [--process-n 5,8,10,12] [--quick]
+    .venv/bin/python bench/scaling.py [--n 5,10,20,50] [--process-n 5,8,10,12] [--quick] [--baseline REF]
 
 Scenarios come from ``etc-plan generate --n N`` (planned, separated trajectories, a switching digraph
 that meets Assumption 3), written to a temporary folder.  In process: SITL vehicle cores from the run-up,
 wall time, real-time factor and vehicle-seconds per wall second; the growth exponent is the slope of
 log(wall) against log(N).  Processes: each N in turn at speedup 1 until the agents' tick gaps exceed 2
 periods (40 ms mission) at p99 or the run fails.  ``--quick``: N = 5, 10, 20 in process, 5 and 8 as
-processes.
+processes.  ``--baseline REF``: the in-process figures of git revision REF too, measured in turns with
+the working tree (``bench/baseline.py``), side by side with the ratio; real-time factors by CPU time (the
+figure a loaded machine disturbs least) beside the wall-time ones.
 """
 
 from __future__ import annotations
@@ -23,8 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import by_role, fly, fly_processes, load_doc, machine_note, scenario_of, table  # noqa: E402
-from bench.speed import AGENT_PERIOD_S, gap_stats  # noqa: E402
+from bench.baseline import Trees, side_by_side  # noqa: E402
+from bench.common import by_role, fly_processes, machine_note, table  # noqa: E402
+from bench.speed import AGENT_PERIOD_S, gap_stats, inprocess  # noqa: E402
 
 
 def generated(n: int, folder: Path) -> Path:
@@ -44,40 +47,49 @@ def main() -> int:
     ap.add_argument("--n", default="5,10,20,50", help="fleet sizes flown in process")
     ap.add_argument("--process-n", default="5,8,10,12", help="fleet sizes tried as processes, in order")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument(
+        "--baseline", metavar="REF", help="in-process figures of git revision REF too (e.g. main)"
+    )
+    ap.add_argument("--skip-processes", action="store_true")
     args = ap.parse_args()
     n_in = [5, 10, 20] if args.quick else ints(args.n)
-    n_proc = [5, 8] if args.quick else ints(args.process_n)
+    n_proc = [] if args.skip_processes else ([5, 8] if args.quick else ints(args.process_n))
     rows, walls = [], []
-    with tempfile.TemporaryDirectory(prefix="bench_scaling_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bench_scaling_") as tmp, Trees(args.baseline) as trees:
         folder = Path(tmp)
         for n in n_in:
-            sc = scenario_of(load_doc(generated(n, folder)), f"gen_{n}")
-            r = fly(sc, "etc")
-            walls.append(r.wall_s)
-            s = r.run.summary
+            b, a = inprocess(trees, generated(n, folder), "sitl", 1, repeat=1)
+            walls.append(a["wall_s"])
             rows.append(
                 [
                     n,
-                    f"{r.wall_s:.2f}",
-                    f"{r.rtf:.2f}x",
-                    f"{n * r.rtf:.0f}",
-                    f"{1e6 * r.wall_s / (n * r.mission_s):.0f}",
-                    s["deliveries"],
-                    None if s["arrival_spread_s"] is None else 1e3 * s["arrival_spread_s"],
+                    f"{a['wall_s']:.2f}",
+                    *side_by_side(b and b["rtf"], a["rtf"], "{:.2f}x"),
+                    *side_by_side(b and b["cpu_rtf"], a["cpu_rtf"], "{:.2f}x"),
+                    f"{n * a['cpu_rtf']:.0f}",
+                    f"{1e6 / (n * a['cpu_rtf']):.0f}",
+                    None
+                    if a["spread_ms"] is None
+                    else f"{a['spread_ms']:.1f}"
+                    + ("" if b is None or b["spread_ms"] is None else f" ({b['spread_ms']:.1f})"),
                 ]
             )
-            print(f"  in process N = {n}: {r.wall_s:.1f} s", file=sys.stderr, flush=True)
+            print(f"  in process N = {n}: {a['wall_s']:.1f} s", file=sys.stderr, flush=True)
         print("\nin process, SITL vehicle cores, ETC, generated scenarios (t_f 21.1 s, run-up included)\n")
         print(
             table(
                 (
                     "N",
                     "wall s",
-                    "real-time factor",
-                    "vehicle-s per s",
-                    "us per vehicle per mission s",
-                    "deliveries",
-                    "arrival spread ms",
+                    f"wall RTF before ({args.baseline or '-'})",
+                    "wall RTF",
+                    "ratio",
+                    "CPU RTF before",
+                    "CPU RTF",
+                    "ratio",
+                    "vehicle-s per CPU s",
+                    "us CPU per vehicle per mission s",
+                    "arrival spread ms (before)",
                 ),
                 rows,
             )

@@ -8,14 +8,20 @@ circle fed by position+velocity+acceleration setpoints at 50 Hz, with turbulence
 wind model's cost included).
 
     .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...]
+                                       [--baseline REF]
+
+``--baseline REF`` (e.g. ``main``): the same figures of git revision REF, measured in turns with the
+working tree in fresh processes (``bench/baseline.py``), side by side with the ratio.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +29,17 @@ from sitl_vehicle.autopilot.flight_models import MODELS, default_vehicle
 from sitl_vehicle.dynamics.physics import QuadPhysics
 from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
+
+#: Every figure of ``main`` for ``SECONDS``, ``RATE``, ``REPEAT``, ``MODELS``, as JSON.
+FIGURES_CODE = """
+import json
+from bench.sitl_rtf import best_rtf, circle, hover, physics_only
+out = {"physics only": best_rtf(lambda: physics_only(SECONDS, RATE), REPEAT)}
+for m in MODELS:
+    for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
+        out[f"{m}: {name}"] = best_rtf(lambda fn=fn, m=m: fn(m, SECONDS, RATE), REPEAT)
+print(json.dumps(out))
+"""
 
 
 def best_rtf(run: Callable[[], float], repeat: int) -> float:
@@ -82,16 +99,20 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
+    ap.add_argument("--baseline", metavar="REF", help="git revision to measure too (e.g. main)")
     args = ap.parse_args()
     print(f"real-time factor at {args.rate_hz:g} Hz, {args.seconds:g} s simulated, best of {args.repeat}")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from bench.baseline import Trees, side_by_side
 
-    def show(name: str, rtf: float) -> None:
-        print(f"  {name:34s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
-
-    show("physics only", best_rtf(lambda: physics_only(args.seconds, args.rate_hz), args.repeat))
-    for m in args.models:
-        for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
-            show(f"{m}: {name}", best_rtf(lambda fn=fn, m=m: fn(m, args.seconds, args.rate_hz), args.repeat))
+    values = (args.seconds, args.rate_hz, args.repeat, args.models)
+    code = "SECONDS, RATE, REPEAT, MODELS = {!r}, {!r}, {!r}, {!r}\n".format(*values) + FIGURES_CODE
+    with Trees(args.baseline) as trees:
+        before, after = trees.measure(code, key=lambda d: d["physics only"], rounds=2 if args.baseline else 1)
+    print(f"  {'':34s} {'before (' + (args.baseline or '-') + ')':>16s} {'now':>8s} {'ratio':>6s}")
+    for name, rtf in after.items():
+        b, a, r = side_by_side(before and before[name], rtf, "{:.0f}x")
+        print(f"  {name:34s} {b:>16s} {a:>8s} {r:>6s}  ({1e6 / (rtf * args.rate_hz):.2f} us per step now)")
 
 
 if __name__ == "__main__":
