@@ -69,6 +69,7 @@ from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet import autopilot_sitl
 from etc_agent.fleet.child import Child, ChildError, start_child, stop_children
 from etc_agent.fleet.inprocess import run_inprocess, sitl_vehicles
+from etc_agent.fleet.warm import warm_kernels
 from etc_agent.records.acl_log import refusals
 from etc_agent.records.agent_log import AgentLog, read_agent_log, read_last_tick, record_to_json
 from etc_agent.records.gate_log import read_gate_log, read_gate_status
@@ -276,6 +277,10 @@ class Fleet:
         self.endpoint = f"{'tls' if o.secure else 'tcp'}/127.0.0.1:{port}"
         if o.secure:
             self.issue_credentials()
+        # else every child would compile a cold kernel cache at once
+        warm_kernels(
+            sc, o.controller, o.personality, vehicle=o.vehicle_urls is None and o.vehicles == "bundled"
+        )
         py = "-m"
         gate = self.start(
             "gate",
