@@ -84,7 +84,7 @@ from etc_agent.coordination.setpoint_limits import (
 )
 from etc_agent.records.agent_log import AgentLog, EndRecord, InfoRecord, PreRecord, RxRecord
 from etc_agent.safety.mission_area import area_problems
-from etc_agent.safety.prestart import route, route_problems, shares_home, waiting_for
+from etc_agent.safety.prestart import own_route, route, route_problems, shares_home, waiting_for
 from etc_agent.safety.vehicle_clock import PaceConfig, VehiclePace
 from network import diagnostics
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
@@ -283,10 +283,11 @@ class Agent:
             raise AgentError("refusing to arm: " + "; ".join(problems))
         shared = self.sequence_takeoff(veh, peer)
         kind = veh.kind
-        here = veh.tm.pos_ned.copy()
 
         def hold_here() -> None:
-            veh.send_setpoint(here)
+            # where the vehicle's estimate puts it now: before its estimator has converged (PX4's walks
+            # by tens of metres until it takes the GPS in, then jumps back) an earlier position is wrong
+            veh.send_setpoint(veh.tm.pos_ned.copy())
             self.log_pre(veh)
 
         if kind.setpoints_before_mode:
@@ -308,9 +309,11 @@ class Agent:
             timeout_mission=120.0,
         )
         self.info("armed")
+        here = veh.tm.pos_ned.copy()  # armed: the autopilot trusts its position estimate
         ready_ned = self.frame.position_to_ned(self.core.runup.ready_point)
-        if not shared:  # a home of its own: up, then straight to the ready point
-            legs = [(np.array([here[0], here[1], ready_ned[2]]), "takeoff altitude", 1.0)]
+        if not shared:  # a home of its own: up, then level to the ready point
+            _, up, _ = own_route(self.frame.position_to_enu(here), self.core.runup.ready_point)
+            legs = [(self.frame.position_to_ned(up), "takeoff altitude", 1.0)]
         else:  # a shared home: a low take-off, level to below the ready point, up onto it
             up, below_ready, _ = route(self.frame.position_to_enu(here), self.core.runup.ready_point)
             legs = [

@@ -24,10 +24,11 @@ Every child is started in its own process group with a parent-death signal, ende
 
 Vehicles (``vehicles``): ``bundled`` starts one ``sitl-vehicle`` per vehicle; ``external`` flies the URLs
 given (``vehicle_urls``, else the scenario's ``mavlink``); ``arducopter`` / ``px4`` start one real
-autopilot SITL instance per vehicle (:mod:`etc_agent.fleet.autopilot_sitl`: free instance numbers, MAVLink
-system
-id = vehicle id, booted at the fleet's origin, ``origin`` or the scenario's) and then fly them exactly as
-external vehicles.  They are children like the others (a crash is a failure, they are stopped by pid);
+autopilot SITL instance per vehicle (:mod:`etc_agent.fleet.autopilot_sitl`: free instance numbers,
+MAVLink system id = vehicle id, each booted at its own ground point,
+:func:`etc_agent.safety.prestart.ground_points` in the ENU frame of the fleet's origin, ``origin`` or the
+scenario's, so that they take off at once) and then fly them exactly as external vehicles.  They are
+children like the others (a crash is a failure, they are stopped by pid);
 run.json records each one's kind, instance, folder, URL and pid.
 
 Supervision (``restart_agents`` / ``restart_gate``): an agent that dies during the mission is started
@@ -73,8 +74,10 @@ from etc_agent.records.acl_log import refusals
 from etc_agent.records.agent_log import AgentLog, read_agent_log, read_last_tick, record_to_json
 from etc_agent.records.gate_log import read_gate_log, read_gate_status
 from etc_agent.records.summary import summarize
+from etc_agent.safety.prestart import ground_points
 from network.auth import FleetSecret, client_auth, write_key_file
 from network.fleet_monitor import FleetMonitor
+from network.geo import enu_to_geodetic
 from network.mission import MissionAnnouncement
 from network.scenario import Scenario, parse_scenario
 from network.tls import GATE, MONITOR, TlsFiles, agent_name, issue_fleet_certificates, tls_argv
@@ -372,7 +375,7 @@ class Fleet:
         problem = autopilot_sitl.check_install(kind, path, defaults)
         if problem is not None:
             raise FleetError(problem)
-        home = o.origin or sc.origin
+        homes = self.sitl_homes()
         try:
             locks = autopilot_sitl.reserve_instances(kind, sc.n)
         except autopilot_sitl.SitlError as exc:
@@ -384,7 +387,7 @@ class Fleet:
                     lock.instance,
                     v.id,
                     o.speedup,
-                    home,
+                    homes[v.id],
                     (self.out / f"autopilot_{v.id}").resolve(),
                     binary=path if kind == autopilot_sitl.ARDUCOPTER else None,
                     defaults=defaults,
@@ -404,6 +407,20 @@ class Fleet:
                 raise FleetError(str(exc)) from None
             self.urls[vid] = sp.spec.url
             self.gcs[vid] = autopilot_sitl.gcs_urls(kind, sp.instance.instance)
+
+    def sitl_homes(self) -> dict[int, tuple[float, float, float]]:
+        """Each real-autopilot SITL instance's home (lat, lon, alt): its ground point
+        (:func:`etc_agent.safety.prestart.ground_points`, ENU of the fleet's origin), so that the
+        vehicles take off at once; the fleet's origin for all when the plan leaves no such points (they
+        then take off in turn from that one home)."""
+        o, sc = self.opts, self.sc
+        origin = o.origin or sc.origin
+        ready = {v.id: AgentCore(sc, v.id).runup.ready_point for v in sc.vehicles}
+        points = ground_points(ready, sc.limits.min_separation_m)
+        if points is None:
+            log.warning("no ground points keep the routes apart: every autopilot boots at the fleet's origin")
+            return dict.fromkeys(sc.ids, tuple(origin))
+        return {vid: enu_to_geodetic(p, origin) for vid, p in points.items()}
 
     def issue_credentials(self) -> None:
         """Secure: the fleet's certificates in ``tls/`` and a signing key per bundled vehicle in

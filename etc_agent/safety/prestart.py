@@ -1,7 +1,8 @@
 """From the ground to the ready points without two vehicles coming within the minimum separation.
 
 Vehicles with homes of their own (real vehicles set down at their starts, bundled SITL vehicles below
-theirs) take off to their ready altitude and fly straight to their ready point.  Vehicles that *share a
+theirs, real-autopilot SITL instances at the ground points below) take off straight up to their ready
+altitude and fly level to their ready point (:func:`own_route`), all at once.  Vehicles that *share a
 home* (homes within ``min_separation_m`` of each other horizontally, as SITL instances booted at one home
 are) cannot all take off at once, so they go one after the other:
 
@@ -18,6 +19,19 @@ occupied is no lower than ``r_k`` (the order), so the column's closest point to 
 at least ``d`` away as the plan certifies.  Vehicles still on the ground at the shared home are not
 counted: they are not flying.  Each vehicle's turn takes a short take-off, a level leg and one climb,
 so five vehicles are ready in about two simulated minutes.
+
+**Ground points** (:func:`ground_points`): where a launcher that boots the vehicles itself (SITL
+instances) sets each one down so that they need not take off in turn.  The rule: the *routes* of any two
+vehicles, as sets of points (the column from the ground point up to the ready altitude and the level leg
+to the ready point, :func:`own_route`), are at least ``separation + clearance`` apart
+(:func:`route_distance`).  That holds whatever the pace of each vehicle along its route, so every vehicle
+may take off at once: two vehicles each within ``clearance / 2`` of their routes keep the separation.
+The points are placed lowest ready point first (ties by id), each at the candidate nearest below its
+ready point (on rings of ``step_m`` around it, ``directions`` bearings each, out to ``max_shift_m``) whose
+route clears the routes already placed; a lower vehicle's column ends at its ready point, so a higher
+vehicle only has to keep its column and leg off the columns below.  No candidate for a vehicle: None (the
+launcher boots the fleet at one home, and the sequence above applies).  Two routes can be no farther
+apart than their ready points, which the plan certifies and the placement does not move.
 """
 
 from __future__ import annotations
@@ -28,6 +42,9 @@ import numpy as np
 
 #: Height above the shared home of the take-off and the level leg (m).
 LOW_TRANSIT_M = 3.0
+#: How much farther apart than the separation :func:`ground_points` places the routes (m): room for each
+#: vehicle to stray 0.5 m off its route (a climb, a level leg flown on position targets).
+GROUND_CLEARANCE_M = 1.0
 
 
 def shares_home(home_a: Sequence[float], home_b: Sequence[float], separation_m: float) -> bool:
@@ -75,3 +92,79 @@ def route_problems(
         for j, p in sorted(ready_points.items())
         if float(p[2]) - z < separation_m
     ]
+
+
+def own_route(home: Sequence[float], ready_point: np.ndarray) -> list[np.ndarray]:
+    """Waypoints (ENU) of a vehicle with a home of its own: the home, straight up to the ready point's
+    altitude, level to the ready point."""
+    h, r = np.asarray(home, dtype=float), np.asarray(ready_point, dtype=float)
+    return [h.copy(), np.array([h[0], h[1], r[2]]), r.copy()]
+
+
+def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    """The least distance between the segments ``p0 p1`` and ``q0 q1`` (either may be a point): the
+    closest pair of the two lines' parameters, each clamped to its segment and the other re-solved."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    eps = 1e-12
+    if a <= eps and e <= eps:
+        return float(np.linalg.norm(r))
+    if a <= eps:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = float(d1 @ r)
+        if e <= eps:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = float(d1 @ d2)
+            den = a * e - b * b
+            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > eps else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    return float(np.linalg.norm(p0 + d1 * s - (q0 + d2 * t)))
+
+
+def route_distance(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> float:
+    """The least distance between two polylines (lists of waypoints)."""
+    return min(
+        segment_distance(a[i], a[i + 1], b[j], b[j + 1]) for i in range(len(a) - 1) for j in range(len(b) - 1)
+    )
+
+
+def ground_points(
+    ready_points: Mapping[int, np.ndarray],
+    separation_m: float,
+    clearance_m: float = GROUND_CLEARANCE_M,
+    ground_z: float = 0.0,
+    step_m: float = 0.5,
+    directions: int = 24,
+    max_shift_m: float = 40.0,
+) -> dict[int, np.ndarray] | None:
+    """A ground point (ENU, at ``ground_z``) per vehicle from which all may take off at once (module
+    doc: routes at least ``separation_m + clearance_m`` apart), or None when there is none within
+    ``max_shift_m`` of below a ready point."""
+    need = separation_m + clearance_m
+    order = sorted(ready_points, key=lambda vid: (float(ready_points[vid][2]), vid))
+    bearings = [2.0 * np.pi * k / directions for k in range(directions)]
+    placed: dict[int, list[np.ndarray]] = {}
+    points: dict[int, np.ndarray] = {}
+    for vid in order:
+        r = np.asarray(ready_points[vid], dtype=float)
+        found = None
+        for ring in range(int(max_shift_m / step_m) + 1):
+            shift = ring * step_m
+            for bearing in bearings[: 1 if ring == 0 else directions]:
+                home = np.array([r[0] + shift * np.cos(bearing), r[1] + shift * np.sin(bearing), ground_z])
+                path = own_route(home, r)
+                if all(route_distance(path, other) >= need for other in placed.values()):
+                    found = home, path
+                    break
+            if found is not None:
+                break
+        if found is None:
+            return None
+        points[vid], placed[vid] = found
+    return points

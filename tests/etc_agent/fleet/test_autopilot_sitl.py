@@ -331,3 +331,23 @@ def test_fleet_options_refuse_urls_or_inprocess_with_an_autopilot_kind():
     with pytest.raises(ValueError, match="no inprocess"):
         FleetOptions(scenario=PAPER, vehicles="arducopter", inprocess=True)
     assert FleetOptions(scenario=PAPER, vehicle_urls=["tcp:127.0.0.1:5760"] * 5).vehicles == "bundled"
+
+
+def test_each_instance_boots_at_its_own_ground_point_so_that_none_shares_a_home(tmp_path):
+    """The launcher's homes are the ground points of the ready points (in the fleet origin's ENU frame):
+    10 m apart and more, so the agents take off at once instead of in turn."""
+    import numpy as np
+
+    from etc_agent.coordination.agent_core import AgentCore
+    from etc_agent.fleet.supervisor import Fleet, FleetOptions
+    from etc_agent.safety.prestart import ground_points, shares_home
+    from network.geo import geodetic_to_enu
+    from network.scenario import load_scenario
+
+    sc = load_scenario(PAPER)
+    homes = Fleet(FleetOptions(scenario=PAPER, out=tmp_path, vehicles="px4")).sitl_homes()
+    enu = {vid: geodetic_to_enu(*h, sc.origin) for vid, h in homes.items()}
+    expected = ground_points({v.id: AgentCore(sc, v.id).runup.ready_point for v in sc.vehicles}, 10.0)
+    for vid in sc.ids:
+        assert np.allclose(enu[vid], expected[vid], atol=1e-3)
+        assert all(not shares_home(enu[vid], enu[j], 10.0) for j in sc.ids if j != vid)

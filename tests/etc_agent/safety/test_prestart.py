@@ -1,14 +1,26 @@
 """The pre-start sequence of vehicles that share a home: the order, who waits for whom, the route, and,
-by property, that a vehicle flying its route keeps the separation from every vehicle already ready."""
+by property, that a vehicle flying its route keeps the separation from every vehicle already ready; the
+ground points from which a fleet takes off at once, and that their routes keep the separation apart."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from etc_agent.coordination.agent_core import AgentCore
-from etc_agent.safety.prestart import prestart_order, route, route_problems, shares_home, waiting_for
+from etc_agent.safety.prestart import (
+    GROUND_CLEARANCE_M,
+    ground_points,
+    own_route,
+    prestart_order,
+    route,
+    route_problems,
+    segment_distance,
+    shares_home,
+    waiting_for,
+)
 from network.scenario import load_scenario
 from tests.paths import PAPER
 
@@ -74,3 +86,76 @@ def test_a_ready_point_too_low_for_the_sequence_is_named():
     ready = dict(READY)
     ready[9] = np.array([30.0, 30.0, 8.0])
     assert any("vehicle 9" in p for p in route_problems(HOME, ready, 10.0))
+
+
+def _sampled(route_pts: list[np.ndarray], n: int = 300) -> np.ndarray:
+    """Points along a polyline, ``n`` per segment (an independent check of the exact distances)."""
+    s = np.linspace(0.0, 1.0, n)[:, None]
+    return np.vstack([a + s * (b - a) for a, b in zip(route_pts[:-1], route_pts[1:], strict=True)])
+
+
+def _sampled_distance(a: list[np.ndarray], b: list[np.ndarray]) -> float:
+    pa, pb = _sampled(a), _sampled(b)
+    return float(np.min(np.linalg.norm(pa[:, None, :] - pb[None, :, :], axis=2)))
+
+
+coord = st.floats(-20, 20)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(coord, coord, coord), min_size=4, max_size=4))
+def test_segment_distance_is_the_closest_approach(pts):
+    p0, p1, q0, q1 = (np.array(p) for p in pts)
+    d = segment_distance(p0, p1, q0, q1)
+    # never more than any sampled pair, and within the sampling's resolution of the closest one
+    sampled = _sampled_distance([p0, p1], [q0, q1])
+    step = (np.linalg.norm(p1 - p0) + np.linalg.norm(q1 - q0)) / 299
+    assert d <= sampled + 1e-9
+    assert d >= sampled - step - 1e-9
+    assert segment_distance(p0, p0, q0, q0) == pytest.approx(np.linalg.norm(p0 - q0))
+
+
+def test_the_paper_fleet_takes_off_at_once_from_its_ground_points():
+    """Every pair of routes 11 m apart (10 m and the clearance), so no vehicle shares a home; the lowest
+    vehicles take off straight below their ready points, the ones whose columns would pass too close move
+    (vehicle 2's column would pass 7.2 m from vehicle 3's ready point)."""
+    pts = ground_points(READY, 10.0)
+    assert pts is not None and sorted(pts) == list(SC.ids)
+    for i in SC.ids:
+        assert pts[i][2] == 0.0
+        for j in SC.ids:
+            if i < j:
+                d = _sampled_distance(own_route(pts[i], READY[i]), own_route(pts[j], READY[j]))
+                assert d >= 10.0 + GROUND_CLEARANCE_M - 1e-6, (i, j, d)
+                assert not shares_home(pts[i], pts[j], 10.0)
+    for vid in (3, 4, 5):
+        assert np.allclose(pts[vid][:2], READY[vid][:2])
+    assert np.hypot(*(pts[2][:2] - READY[2][:2])) > 1.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.floats(-40, 40), st.floats(-40, 40), st.floats(12, 60)), min_size=2, max_size=5
+    ).filter(
+        lambda pts: all(
+            np.linalg.norm(np.subtract(a, b)) >= 11.0 for i, a in enumerate(pts) for b in pts[i + 1 :]
+        )
+    )
+)
+def test_ground_points_found_keep_every_pair_of_routes_apart(points):
+    ready = {k + 1: np.array(p) for k, p in enumerate(points)}
+    pts = ground_points(ready, 10.0)
+    if pts is None:
+        return
+    for i in ready:
+        for j in ready:
+            if i < j:
+                d = _sampled_distance(own_route(pts[i], ready[i]), own_route(pts[j], ready[j]))
+                assert d >= 10.0 + GROUND_CLEARANCE_M - 1e-6
+
+
+def test_ready_points_closer_than_the_routes_need_leave_no_ground_points():
+    ready = {1: np.array([0.0, 0.0, 30.0]), 2: np.array([10.5, 0.0, 30.0])}
+    assert ground_points(ready, 10.0) is None
+    assert ground_points(ready, 10.0, clearance_m=0.0) is not None
