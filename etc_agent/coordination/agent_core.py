@@ -16,8 +16,8 @@ Setpoint along the desired trajectory at virtual time gamma (chain rule):
 one its position controller leaves to its integrator (:class:`etc_agent.coordination.setpoint_limits.Drag`,
 run-up included);
 led by the vehicle's measured lag (:mod:`etc_agent.coordination.lead`: ``gamma`` above is ``gamma + tau
-gamma'``; ``starts_off_path``, a nonzero initial offset in the scenario, tells the lead whether the
-vehicle converges from one after the start);
+gamma'``, and ``v`` is ``pd'(gamma + tau gamma') gamma' (1 + tau')``; ``starts_off_path``, a nonzero
+initial offset in the scenario, tells the lead whether the vehicle converges from one after the start);
 after arrival (gamma = t_f) it holds the final point.  Before mission time 0 the agent flies the run-up
 (:mod:`etc_agent.coordination.runup`) that brings it to its initial position at the trajectory's initial
 velocity.
@@ -191,6 +191,8 @@ class AgentCore:
             here = np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) * (now - t_m)
             p_plan, v_plan = out.setpoint.on_path  # pd(gamma), pd'(gamma) gamma' (or the run-up's)
             lead.update(now - self._t_last, here - p_plan, v_plan, 1.0)
+        elif lead is not None:
+            lead.hold()
         self._t_last = now
         if now < 0.0:
             return out
@@ -218,7 +220,8 @@ class AgentCore:
         j = self.jet(min(g + lead_s * gd, self.scenario.t_f)) if lead_s else here
         v = j[3:6]
         gdd_ff = feedforward_gdd(self.feedforward, gdd, c.alpha)
-        vel, acc, clipped = bound(v * gd, j[6:9] * gd * gd + v * gdd_ff, self.limits)
+        rate = 0.0 if self.lead is None else self.lead.rate  # tau': the lead moves the setpoint too
+        vel, acc, clipped = bound(v * gd * (1.0 + rate), j[6:9] * gd * gd + v * gdd_ff, self.limits)
         if clipped:
             self.counters["clipped_setpoints"] += 1
         acc = self.drag.compensate(vel, acc)

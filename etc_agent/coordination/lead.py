@@ -14,10 +14,27 @@ and adjusts ``tau`` slowly from the along-track part of the path-following error
     e_along = e_PF . pd'(gamma) / |pd'(gamma)|,   tau' = -e_along / (|pd'(gamma) gamma'| T)
 
 so that in steady tracking the vehicle itself is on ``pd(gamma)`` along the path (``tau = L``), which is
-what its arrival time depends on.  ``T`` (3 s) is several times the autopilot's own response, so the
-integrator does not fight its position loop.  It starts from ``initial_s`` and runs from ``settle_s``
-after the start on for a vehicle that starts off its path, not before, where it converges from the
-paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
+what its arrival time depends on.  The setpoint's virtual time ``gamma + tau gamma'`` moves at
+``gamma' (1 + tau')`` (less ``tau gamma''``, small and noisy, left out), and the velocity setpoint says so:
+
+    v_sp = pd'(gamma + tau gamma') gamma' (1 + tau')
+
+Without ``tau'`` there, a change of lead moves the position setpoint but not the velocity setpoint, and
+the airframe follows it only through the autopilot's position loop (gain ``Kp``, about 1/s on ArduCopter
+and PX4).  On a straight path at speed ``v``, with ``u`` the along-track error against ``pd(gamma)``, ``d``
+a velocity the autopilot falls short by (a drag not fed forward, a setpoint it holds between two
+messages) and ``w = v tau``:
+
+    without tau' in v_sp:   u' = Kp (w - u) + d,           w' = -u / T   (damping sqrt(Kp T) / 2)
+    with it:                u' = Kp (w - u) + d - u / T,   w' = -u / T   (poles -1/T and -Kp)
+
+so the lead no longer rings against the position loop whatever ``T``, and ``u`` still settles at 0.
+``T`` is 1.5 s (3 s before the rate was fed forward, damping 0.87 against 0.61 at 1.5 s): on five real
+PX4 SIH (paper mission, speedup 1, ``bench/autopilots.py``) the coordination's share of the arrival spread
+fell from 41-71 ms to 24-34 ms and the events kept the paper's order; the in-process bundled vehicle's
+spread from 39 to 29 ms, 29 to 19 ms with arrival regulation.  It starts from ``initial_s`` and runs from
+``settle_s`` after the start on for a vehicle that starts off its path, not before, where it converges
+from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
 starts on its path (no initial offset: nothing to converge from) learns from ``t = 0`` on.  Never while
 the desired speed is below ``min_speed`` or the error beyond ``gate_m`` (a vehicle held back by a gust or
 a fault is for ``alpha`` to wait for).  With ``runup`` it also runs during the run-up, against the
@@ -51,7 +68,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class LeadConfig:
-    time_constant_s: float = 3.0
+    time_constant_s: float = 1.5
     max_lead_s: float = 0.5
     min_speed: float = 1.0
     gate_m: float = 3.0
@@ -84,6 +101,7 @@ class SetpointLead:
 
     cfg: LeadConfig = LeadConfig()
     lead_s: float = 0.0
+    rate: float = 0.0  # tau' of the last update (0 when it held), fed forward into the velocity
 
     def configure(self, cfg: LeadConfig) -> None:
         """Learn by ``cfg`` from now on, starting again from its ``initial_s``."""
@@ -93,6 +111,7 @@ class SetpointLead:
         """Advance ``tau`` by ``dt`` mission seconds with the error ``e_pf`` against ``pd(gamma)`` and
         the path's derivative ``pd_dot`` there (in the run-up: against the run-up's point, with its
         velocity and ``gamma_dot`` 1); returns the new ``tau``."""
+        self.rate = 0.0
         norm = math.sqrt(pd_dot[0] ** 2 + pd_dot[1] ** 2 + pd_dot[2] ** 2)
         speed = norm * gamma_dot
         if dt <= 0.0 or speed < self.cfg.min_speed:
@@ -101,5 +120,11 @@ class SetpointLead:
         if abs(e_along) > self.cfg.gate_m:
             return self.lead_s
         tau = self.lead_s - dt * e_along / (speed * self.cfg.time_constant_s)
-        self.lead_s = min(max(tau, -self.cfg.max_lead_s), self.cfg.max_lead_s)
+        tau = min(max(tau, -self.cfg.max_lead_s), self.cfg.max_lead_s)
+        self.rate = (tau - self.lead_s) / dt
+        self.lead_s = tau
         return self.lead_s
+
+    def hold(self) -> None:
+        """A tick without learning: ``tau`` stays, its rate is 0."""
+        self.rate = 0.0

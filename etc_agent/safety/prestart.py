@@ -21,17 +21,18 @@ counted: they are not flying.  Each vehicle's turn takes a short take-off, a lev
 so five vehicles are ready in about two simulated minutes.
 
 **Ground points** (:func:`ground_points`): where a launcher that boots the vehicles itself (SITL
-instances) sets each one down so that they need not take off in turn.  The rule: the *routes* of any two
-vehicles, as sets of points (the column from the ground point up to the ready altitude and the level leg
-to the ready point, :func:`own_route`), are at least ``separation + clearance`` apart
-(:func:`route_distance`).  That holds whatever the pace of each vehicle along its route, so every vehicle
-may take off at once: two vehicles each within ``clearance / 2`` of their routes keep the separation.
-The points are placed lowest ready point first (ties by id), each at the candidate nearest below its
-ready point (on rings of ``step_m`` around it, ``directions`` bearings each, out to ``max_shift_m``) whose
-route clears the routes already placed; a lower vehicle's column ends at its ready point, so a higher
-vehicle only has to keep its column and leg off the columns below.  No candidate for a vehicle: None (the
-launcher boots the fleet at one home, and the sequence above applies).  Two routes can be no farther
-apart than their ready points, which the plan certifies and the placement does not move.
+instances) sets each one down so that they need not take off in turn.  The rule, on the *routes* as sets
+of points (:func:`own_route`: the climb from the ground point up to the ready altitude, then the level leg
+to the ready point; :func:`routes_clear`): every climb is at least ``separation + climb clearance`` from
+every other route, and every two level legs are at least ``separation + level clearance`` apart.  That
+holds whatever the pace of each vehicle along its route, so all may take off at once: two vehicles that
+stray less than half a clearance off their routes keep the separation.  The climb's clearance is the
+larger (a vehicle climbing at full rate to a position target strays most); the level legs end at the
+ready points, which the plan certifies and the placement does not move.  The points are placed lowest
+ready point first (ties by id), each at the candidate nearest below its ready point (on rings of
+``step_m`` around it, ``directions`` bearings each, out to ``max_shift_m``) whose route clears the routes
+already placed and whose climb clears the ready points still to be placed (their routes end there).  No
+candidate for a vehicle: None (the launcher boots the fleet at one home, and the sequence above applies).
 """
 
 from __future__ import annotations
@@ -42,9 +43,12 @@ import numpy as np
 
 #: Height above the shared home of the take-off and the level leg (m).
 LOW_TRANSIT_M = 3.0
-#: How much farther apart than the separation :func:`ground_points` places the routes (m): room for each
-#: vehicle to stray 0.5 m off its route (a climb, a level leg flown on position targets).
-GROUND_CLEARANCE_M = 1.0
+#: How much farther apart than the separation :func:`ground_points` keeps a climb from every other route,
+#: and two level legs from each other (m): room for each vehicle to stray 2 m off its climb (real PX4 SIH
+#: drifted by up to 1.8 m sideways climbing at 3 m/s to a position target, its heading not yet
+#: observable) and 0.5 m off its level leg, at its ready altitude.
+CLIMB_CLEARANCE_M = 4.0
+LEVEL_CLEARANCE_M = 1.0
 
 
 def shares_home(home_a: Sequence[float], home_b: Sequence[float], separation_m: float) -> bool:
@@ -134,37 +138,51 @@ def route_distance(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> float:
     )
 
 
+def routes_clear(a: Sequence[np.ndarray], b: Sequence[np.ndarray], climb_m: float, level_m: float) -> bool:
+    """Two :func:`own_route` routes (home, top of the climb, ready point) clear each other: each climb at
+    least ``climb_m`` from the other whole route, the two level legs at least ``level_m`` apart."""
+    return (
+        route_distance(a[:2], b) >= climb_m
+        and route_distance(b[:2], a) >= climb_m
+        and route_distance(a[1:], b[1:]) >= level_m
+    )
+
+
 def ground_points(
     ready_points: Mapping[int, np.ndarray],
     separation_m: float,
-    clearance_m: float = GROUND_CLEARANCE_M,
+    climb_clearance_m: float = CLIMB_CLEARANCE_M,
+    level_clearance_m: float = LEVEL_CLEARANCE_M,
     ground_z: float = 0.0,
     step_m: float = 0.5,
     directions: int = 24,
     max_shift_m: float = 40.0,
 ) -> dict[int, np.ndarray] | None:
     """A ground point (ENU, at ``ground_z``) per vehicle from which all may take off at once (module
-    doc: routes at least ``separation_m + clearance_m`` apart), or None when there is none within
-    ``max_shift_m`` of below a ready point."""
-    need = separation_m + clearance_m
-    order = sorted(ready_points, key=lambda vid: (float(ready_points[vid][2]), vid))
+    doc: :func:`routes_clear` with ``separation_m`` plus each clearance), or None when there is none
+    within ``max_shift_m`` of below a ready point."""
+    climb_m, level_m = separation_m + climb_clearance_m, separation_m + level_clearance_m
+    ready = {vid: np.asarray(p, dtype=float) for vid, p in ready_points.items()}
+    order = sorted(ready, key=lambda vid: (float(ready[vid][2]), vid))
     bearings = [2.0 * np.pi * k / directions for k in range(directions)]
     placed: dict[int, list[np.ndarray]] = {}
-    points: dict[int, np.ndarray] = {}
     for vid in order:
-        r = np.asarray(ready_points[vid], dtype=float)
+        r = ready[vid]
+        others = [p for j, p in ready.items() if j != vid and j not in placed]  # their routes end there
         found = None
         for ring in range(int(max_shift_m / step_m) + 1):
             shift = ring * step_m
             for bearing in bearings[: 1 if ring == 0 else directions]:
                 home = np.array([r[0] + shift * np.cos(bearing), r[1] + shift * np.sin(bearing), ground_z])
                 path = own_route(home, r)
-                if all(route_distance(path, other) >= need for other in placed.values()):
-                    found = home, path
+                if all(route_distance(path[:2], [p, p]) >= climb_m for p in others) and all(
+                    routes_clear(path, other, climb_m, level_m) for other in placed.values()
+                ):
+                    found = path
                     break
             if found is not None:
                 break
         if found is None:
             return None
-        points[vid], placed[vid] = found
-    return points
+        placed[vid] = found
+    return {vid: placed[vid][0] for vid in ready_points}

@@ -5,6 +5,7 @@ bounds."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -88,3 +89,41 @@ def test_the_core_learns_from_the_start_only_for_a_vehicle_that_starts_on_its_pa
             v = core.vel_path(c.gamma)
             core.step(t, core.path(c.gamma) - 0.5 * v / np.linalg.norm(v), v)
         assert (core.lead.lead_s > 0.06) == learns
+
+
+def test_the_lead_rate_is_the_last_updates_and_a_hold_zeroes_it():
+    lead = SetpointLead()
+    lead.update(0.02, PD_DOT / 7.0 * -0.7, PD_DOT, 1.0)  # 0.7 m behind: tau grows
+    assert lead.rate > 0 and lead.rate == pytest.approx(lead.lead_s / 0.02)
+    lead.hold()
+    assert lead.rate == 0.0
+
+
+def test_the_velocity_setpoint_carries_the_leads_rate():
+    sc = load_scenario(PAPER)
+    core = AgentCore(sc, 1)
+    base = core.setpoint().vel
+    core.lead.rate = 0.1
+    assert np.allclose(core.setpoint().vel, np.asarray(base) * 1.1)
+
+
+def test_with_its_rate_fed_forward_the_lead_brings_a_lagging_vehicle_onto_its_path_without_ringing():
+    """A position loop of gain 1/s with velocity feed-forward, 0.5 m/s short of the setpoint's velocity
+    (a drag not fed forward): the along-track error against pd(gamma) decays to 0 and never changes
+    sign (poles -1/T and -Kp, real), where the lead without its rate overshoots."""
+
+    def fly_loop(with_rate: bool) -> list[float]:
+        lead, kp, v, d, dt = SetpointLead(LeadConfig(settle_s=0.0)), 1.0, 7.0, -0.5, 0.01
+        x, errors = 0.0, []
+        for k in range(int(20.0 / dt)):
+            t = k * dt
+            u = x - v * t
+            lead.update(dt, (0.0, u, 0.0), PD_DOT, 1.0)
+            v_sp = v * (1.0 + (lead.rate if with_rate else 0.0))
+            x += dt * (v_sp + kp * (v * (t + lead.lead_s) - x) + d)
+            errors.append(u)
+        return errors
+
+    e = fly_loop(True)
+    assert abs(e[-1]) < 0.01 and max(e) <= 1e-9  # always behind, never past
+    assert max(fly_loop(False)) > 0.01  # the former lead rings past pd(gamma)

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.safety.prestart import (
-    GROUND_CLEARANCE_M,
+    CLIMB_CLEARANCE_M,
+    LEVEL_CLEARANCE_M,
     ground_points,
     own_route,
     prestart_order,
@@ -115,22 +116,28 @@ def test_segment_distance_is_the_closest_approach(pts):
     assert segment_distance(p0, p0, q0, q0) == pytest.approx(np.linalg.norm(p0 - q0))
 
 
+def _assert_clear(pts, ready, sep=10.0):
+    """Sampled, independently of route_distance: every climb 14 m from every other route, every two
+    level legs 11 m apart, no two homes shared."""
+    for i in ready:
+        for j in ready:
+            if i == j:
+                continue
+            a, b = own_route(pts[i], ready[i]), own_route(pts[j], ready[j])
+            assert _sampled_distance(a[:2], b) >= sep + CLIMB_CLEARANCE_M - 1e-6, (i, j)
+            assert _sampled_distance(a[1:], b[1:]) >= sep + LEVEL_CLEARANCE_M - 1e-6, (i, j)
+            assert not shares_home(pts[i], pts[j], sep)
+
+
 def test_the_paper_fleet_takes_off_at_once_from_its_ground_points():
-    """Every pair of routes 11 m apart (10 m and the clearance), so no vehicle shares a home; the lowest
-    vehicles take off straight below their ready points, the ones whose columns would pass too close move
-    (vehicle 2's column would pass 7.2 m from vehicle 3's ready point)."""
+    """Vehicle 4 takes off right below its ready point; the others' climbs would pass within 14 m of
+    another route there (vehicle 2's 7.2 m from vehicle 3's ready point), so they start a few metres off."""
     pts = ground_points(READY, 10.0)
     assert pts is not None and sorted(pts) == list(SC.ids)
-    for i in SC.ids:
-        assert pts[i][2] == 0.0
-        for j in SC.ids:
-            if i < j:
-                d = _sampled_distance(own_route(pts[i], READY[i]), own_route(pts[j], READY[j]))
-                assert d >= 10.0 + GROUND_CLEARANCE_M - 1e-6, (i, j, d)
-                assert not shares_home(pts[i], pts[j], 10.0)
-    for vid in (3, 4, 5):
-        assert np.allclose(pts[vid][:2], READY[vid][:2])
-    assert np.hypot(*(pts[2][:2] - READY[2][:2])) > 1.0
+    assert all(p[2] == 0.0 for p in pts.values())
+    _assert_clear(pts, READY)
+    assert np.allclose(pts[4][:2], READY[4][:2])
+    assert all(np.hypot(*(pts[v][:2] - READY[v][:2])) <= 10.0 for v in SC.ids)
 
 
 @settings(max_examples=25, deadline=None)
@@ -146,16 +153,11 @@ def test_the_paper_fleet_takes_off_at_once_from_its_ground_points():
 def test_ground_points_found_keep_every_pair_of_routes_apart(points):
     ready = {k + 1: np.array(p) for k, p in enumerate(points)}
     pts = ground_points(ready, 10.0)
-    if pts is None:
-        return
-    for i in ready:
-        for j in ready:
-            if i < j:
-                d = _sampled_distance(own_route(pts[i], ready[i]), own_route(pts[j], ready[j]))
-                assert d >= 10.0 + GROUND_CLEARANCE_M - 1e-6
+    if pts is not None:
+        _assert_clear(pts, ready)
 
 
 def test_ready_points_closer_than_the_routes_need_leave_no_ground_points():
     ready = {1: np.array([0.0, 0.0, 30.0]), 2: np.array([10.5, 0.0, 30.0])}
     assert ground_points(ready, 10.0) is None
-    assert ground_points(ready, 10.0, clearance_m=0.0) is not None
+    assert ground_points(ready, 10.0, climb_clearance_m=0.0, level_clearance_m=0.0) is not None
