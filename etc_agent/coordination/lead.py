@@ -31,8 +31,9 @@ messages) and ``w = v tau``:
 so the lead no longer rings against the position loop whatever ``T``, and ``u`` still settles at 0.
 ``T`` is 1.5 s (3 s before the rate was fed forward, damping 0.87 against 0.61 at 1.5 s): on five real
 PX4 SIH (paper mission, speedup 1, ``bench/autopilots.py``) the coordination's share of the arrival spread
-fell from 41-71 ms to 24-34 ms and the events kept the paper's order; the in-process bundled vehicle's
-spread from 39 to 29 ms, 29 to 19 ms with arrival regulation.  It starts from ``initial_s`` and runs from
+was 24-37 ms in three runs of four (69 ms in the fourth), against 41-77 ms before, and the events kept
+the paper's order in all four; the in-process bundled vehicle's spread went from 39 to 29 ms, and from
+29 to 19 ms with arrival regulation.  It starts from ``initial_s`` and runs from
 ``settle_s`` after the start on for a vehicle that starts off its path, not before, where it converges
 from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
 starts on its path (no initial offset: nothing to converge from) learns from ``t = 0`` on.  Never while

@@ -76,12 +76,13 @@ def max_accel_h(out: Path, vid: int) -> float:
 
 #: The figures each autopilot is held to: the bar the bundled vehicle meets (spread <= 75 ms,
 #: |mean arrival - t_f| <= 0.1 s, deliveries <= 2% of the 100 Hz baseline's, vehicles 3, 4, 5 triggering
-#: more than 1 and 2) on ArduCopter.  Real PX4 SIH does not meet it yet (measured with its drag fed
-#: forward: spread 34-155 ms, mean -130 to -18 ms, 39-47 deliveries): its position control wanders by
-#: up to a metre across the path on this stream, and its clock runs at 0.98 of the mission's on this
-#: machine; its run is held to the safety figures and looser coordination ones.
+#: more than 1 and 2).  ArduCopter meets all of it; real PX4 SIH all but the spread and the mean (with
+#: the lead's rate fed forward, four runs on a loaded machine: spread 66-83 ms, mean -103 to -14 ms,
+#: 35-40 deliveries, events in the paper's order, min separation 10.28-10.69 m): its position control
+#: wanders by tenths of a metre along the path, and alpha moves each gamma by it; its spread is held to
+#: 0.1 s and its mean arrival to 0.15 s of t_f.
 #: Separation: at least 10 m less the largest path-following error after 5 s, and never below
-#: ``min_sep_m`` (the bar's 9.5 m; PX4 has come within 9.43 m with path errors of 1.21 m).
+#: ``min_sep_m`` (the bar's 9.5 m).
 BAR = {
     "arducopter": {
         "spread_s": 0.075,
@@ -90,7 +91,7 @@ BAR = {
         "paper_events": True,
         "min_sep_m": 9.5,
     },
-    "px4": {"spread_s": 0.4, "mean_s": 0.3, "deliveries": 0.03, "paper_events": False, "min_sep_m": 9.0},
+    "px4": {"spread_s": 0.1, "mean_s": 0.15, "deliveries": 0.02, "paper_events": True, "min_sep_m": 9.5},
 }
 
 
@@ -103,7 +104,8 @@ def test_the_paper_mission_on_five_real_autopilots_meets_the_bar(kind, tmp_path)
     assert all(a is not None for a in arrivals), f"not every vehicle arrived: {arrivals}"
     assert s["arrival_spread_s"] <= bar["spread_s"], s["arrival_spread_s"]
     assert abs(s["mean_arrival_minus_tf_s"]) <= bar["mean_s"], s["mean_arrival_minus_tf_s"]
-    # booted at one home, they reached their ready points without coming within 10 m of each other
+    # booted at their ground points, they took off at once and reached their ready points without
+    # coming within 10 m of each other
     assert s["min_separation_before_start_m"] >= 10.0, s["min_separation_before_start_m"]
     assert s["min_separation_m"] >= max(bar["min_sep_m"], 10.0 - s["max_path_error_m_after_5s"]), (
         s["min_separation_m"],
