@@ -77,8 +77,9 @@ def max_accel_h(out: Path, vid: int) -> float:
 #: The figures each autopilot is held to: the bar the bundled vehicle meets (spread <= 75 ms,
 #: |mean arrival - t_f| <= 0.1 s, deliveries <= 2% of the 100 Hz baseline's, vehicles 3, 4, 5 triggering
 #: more than 1 and 2).  ArduCopter meets all of it; real PX4 SIH all but the spread and the mean (with
-#: the lead's rate fed forward, four runs on a loaded machine: spread 66-83 ms, mean -103 to -14 ms,
-#: 35-40 deliveries, events in the paper's order, min separation 10.28-10.69 m): its position control
+#: the lead's rate fed forward, six runs on a loaded machine: spread 58-83 ms, mean -103 to -14 ms,
+#: 34-40 deliveries, events in the paper's order in five, vehicle 1 tied with vehicle 3 in the sixth,
+#: min separation 10.28-10.69 m): its position control
 #: wanders by tenths of a metre along the path, and alpha moves each gamma by it; its spread is held to
 #: 0.1 s and its mean arrival to 0.15 s of t_f.
 #: Separation: at least 10 m less the largest path-following error after 5 s, and never below
