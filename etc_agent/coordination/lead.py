@@ -31,8 +31,8 @@ messages) and ``w = v tau``:
 so the lead no longer rings against the position loop whatever ``T``, and ``u`` still settles at 0.
 ``T`` is 1.5 s (3 s before the rate was fed forward, damping 0.87 against 0.61 at 1.5 s): on five real
 PX4 SIH (paper mission, speedup 1, ``bench/autopilots.py``) the coordination's share of the arrival spread
-was 24-37 ms in three runs of four (69 ms in the fourth), against 41-77 ms before, and the events kept
-the paper's order in all four; the in-process bundled vehicle's spread went from 39 to 29 ms, and from
+was 24-37 ms in five runs of six (69 ms in the sixth), against 41-77 ms before, and the events kept
+the paper's order in five; the in-process bundled vehicle's spread went from 39 to 29 ms, and from
 29 to 19 ms with arrival regulation.  It starts from ``initial_s`` and runs from
 ``settle_s`` after the start on for a vehicle that starts off its path, not before, where it converges
 from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
