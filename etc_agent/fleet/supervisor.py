@@ -22,7 +22,8 @@ Every child is started in its own process group with a parent-death signal, ende
 (then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C / SIGTERM
 (the summary then records ``interrupted``).
 
-Vehicles (``vehicles``): ``bundled`` starts one ``sitl-vehicle`` per vehicle; ``external`` flies the URLs
+Vehicles (``vehicles``): ``bundled`` starts one ``sitl-vehicle`` per vehicle (at its ground point, as
+below); ``external`` flies the URLs
 given (``vehicle_urls``, else the scenario's ``mavlink``); ``arducopter`` / ``px4`` start one real
 autopilot SITL instance per vehicle (:mod:`etc_agent.fleet.autopilot_sitl`: free instance numbers,
 MAVLink system id = vehicle id, each booted at its own ground point,
@@ -62,6 +63,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
 import tomli_w
 
 from etc_agent.agent.cli import ARRIVAL_TIMEOUT_S
@@ -308,7 +310,13 @@ class Fleet:
             self.start_autopilots()
         elif o.vehicle_urls is None and o.vehicles == "bundled":
             vehicles = {}
+            points = self.ground_points()  # None: each boots below its start (shared homes take turns)
             for v in sc.vehicles:
+                home = []
+                if points is not None:
+                    origin = o.origin or sc.origin
+                    home = ["--home-enu=" + ",".join(repr(float(x)) for x in points[v.id])]
+                    home += ["--origin=" + ",".join(repr(float(x)) for x in origin)]
                 vehicles[v.id] = self.start(
                     f"vehicle_{v.id}",
                     [
@@ -334,6 +342,7 @@ class Fleet:
                         str(self.out / f"vehicle_{v.id}_status.json"),
                         "--epoch-file",  # so that the scenario's wind gusts blow in mission time
                         str(self.out / EPOCH_FILE),
+                        *home,
                         *self.signing_args(v.id),
                         *self.log_level_args(),
                     ],
@@ -413,18 +422,21 @@ class Fleet:
             self.urls[vid] = sp.spec.url
             self.gcs[vid] = autopilot_sitl.gcs_urls(kind, sp.instance.instance)
 
-    def sitl_homes(self) -> dict[int, tuple[float, float, float]]:
-        """Each real-autopilot SITL instance's home (lat, lon, alt): its ground point
-        (:func:`etc_agent.safety.prestart.ground_points`, ENU of the fleet's origin), so that the
-        vehicles take off at once; the fleet's origin for all when the plan leaves no such points (they
-        then take off in turn from that one home)."""
-        o, sc = self.opts, self.sc
-        origin = o.origin or sc.origin
+    def ground_points(self) -> dict[int, np.ndarray] | None:
+        """Each vehicle's ground point (:func:`etc_agent.safety.prestart.ground_points`, ENU of the
+        fleet's origin), from which the vehicles take off at once; None when the plan leaves none."""
+        sc = self.sc
         ready = {v.id: AgentCore(sc, v.id).runup.ready_point for v in sc.vehicles}
-        points = ground_points(ready, sc.limits.min_separation_m)
+        return ground_points(ready, sc.limits.min_separation_m)
+
+    def sitl_homes(self) -> dict[int, tuple[float, float, float]]:
+        """Each real-autopilot SITL instance's home (lat, lon, alt): its ground point; the fleet's origin
+        for all when there are none (they then take off in turn from that one home)."""
+        origin = self.opts.origin or self.sc.origin
+        points = self.ground_points()
         if points is None:
             log.warning("no ground points keep the routes apart: every autopilot boots at the fleet's origin")
-            return dict.fromkeys(sc.ids, tuple(origin))
+            return dict.fromkeys(self.sc.ids, tuple(origin))
         return {vid: enu_to_geodetic(p, origin) for vid, p in points.items()}
 
     def issue_credentials(self) -> None:

@@ -17,7 +17,9 @@ then ``READY tcp:127.0.0.1:PORT`` once listening, and at exit one ``EXIT {...}``
 achieved real-time factor and the counters.  SIGTERM/SIGINT exit cleanly (tlog flushed).
 
 With ``--scenario``: home = the vehicle's trajectory start + initial_offset, projected to the ground
-(ENU z = 0) and converted with the scenario origin; system id = the vehicle id; wind from the scenario.
+(ENU z = 0), or ``--home-enu`` (``etc-fleet run`` gives each vehicle its ground point, from which the
+fleet takes off at once), converted with the scenario origin (or ``--origin``); system id = the vehicle
+id; wind from the scenario.
 
 With ``--signing-key-file`` (32 bytes, raw or 64 hex digits): MAVLink 2 signing on every link; unsigned
 or wrongly signed commands from any client are ignored and counted (``rejected_commands``,
@@ -139,7 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--home", type=Triple("LAT,LON,ALT"), default=None, metavar="LAT,LON,ALT")
     p.add_argument(
-        "--home-enu", type=Triple("E,N,U"), default=None, metavar="E,N,U", help="home relative to --origin"
+        "--home-enu",
+        type=Triple("E,N,U"),
+        default=None,
+        metavar="E,N,U",
+        help="home relative to --origin (with --scenario, to its origin unless --origin)",
     )
     p.add_argument(
         "--origin",
@@ -173,7 +179,8 @@ def _resolve(args: argparse.Namespace) -> tuple[Home, int, WindModel | None]:
             raise ValueError("--scenario needs --id N")
         sc = load_scenario(args.scenario)
         spec = sc.vehicle(args.id)
-        lat, lon, alt = enu_to_geodetic(spec.ground_below_start(), sc.origin)
+        home_enu = spec.ground_below_start() if args.home_enu is None else np.array(args.home_enu)
+        lat, lon, alt = enu_to_geodetic(home_enu, args.origin or sc.origin)
         wind_model = WindModel.from_spec(sc.wind_for(args.id))
         wind = None if wind_model.calm else wind_model
         if args.sysid is None:

@@ -12,6 +12,7 @@ import pytest
 
 from etc_agent.fleet.supervisor import FleetOptions, run_fleet
 from etc_agent.lab.faults import SPEEDUP, gone, launcher
+from etc_agent.records.agent_log import read_agent_log
 from network.scenario import load_scenario
 from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples
 from tests.paths import PAPER
@@ -45,6 +46,10 @@ def test_the_paper_mission_flies_as_real_processes(process_run):
     assert sum(ev[2:]) / 3 > sum(ev[:2]) / 2, ev
     assert s["min_separation_m"] >= 10.0 - s["max_path_error_m_after_5s"] - 0.5
     assert s["deliveries"] > 0 and s["rejected_packets"] == 0
+    # each vehicle booted at its ground point: all took off at once and kept apart before the start
+    assert s["min_separation_before_start_m"] >= 10.0, s["min_separation_before_start_m"]
+    for vid in range(1, 6):
+        assert not read_agent_log(run / f"agent_{vid}.jsonl").messages("shared home: taking off in turn")
 
 
 @pytest.mark.timeout(240)
