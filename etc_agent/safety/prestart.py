@@ -1,7 +1,7 @@
 """From the ground to the ready points without two vehicles coming within the minimum separation.
 
-Vehicles with homes of their own (real vehicles set down at their starts, bundled SITL vehicles below
-theirs, real-autopilot SITL instances at the ground points below) take off straight up to their ready
+Vehicles with homes of their own (real vehicles set down at their starts, the SITL vehicles a launcher
+boots itself, bundled or real autopilots, at the ground points below) take off straight up to their ready
 altitude and fly level to their ready point (:func:`own_route`), all at once.  Vehicles that *share a
 home* (homes within ``min_separation_m`` of each other horizontally, as SITL instances booted at one home
 are) cannot all take off at once, so they go one after the other:
