@@ -40,11 +40,12 @@ def gone(pid: int) -> bool:
 
 
 @contextlib.contextmanager
-def launcher(out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP):
+def launcher(out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP, figures: bool = False):
     """``etc-fleet run`` as a process in its own session, killed at the end whatever happens (its
-    children follow by their parent-death signal)."""
+    children follow by their parent-death signal); without the figures and recording unless
+    ``figures``."""
     cmd = [sys.executable, "-m", "etc_agent.fleet.cli", "run", str(scenario), "--speedup", repr(speedup)]
-    cmd += ["--out", str(out), "--no-figures", "--quiet", *extra]
+    cmd += ["--out", str(out), *([] if figures else ["--no-figures"]), "--quiet", *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
     try:
         yield proc
@@ -56,10 +57,15 @@ def launcher(out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP):
 
 
 def fly(
-    out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP, timeout_wall: float = 300.0
+    out: Path,
+    scenario: Path,
+    *extra: str,
+    speedup: float = SPEEDUP,
+    timeout_wall: float = 300.0,
+    figures: bool = False,
 ) -> tuple[int, str, dict | None]:
     """``etc-fleet run`` to its end: (exit code, its output, the run's summary.json or None)."""
-    with launcher(out, scenario, *extra, speedup=speedup) as proc:
+    with launcher(out, scenario, *extra, speedup=speedup, figures=figures) as proc:
         text, _ = proc.communicate(timeout=timeout_wall)
     summary = out / "summary.json"
     return (

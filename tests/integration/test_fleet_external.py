@@ -51,7 +51,9 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     out = tmp_path / "run"
     urls = ",".join(px4_vehicles)
     view = ("--view", "--view-linger", "0")  # the live view, in the process mode and on external vehicles
-    code, text, s = fly(out, PAPER, "--vehicles", "external", "--vehicle-urls", urls, *view, timeout_wall=200)
+    code, text, s = fly(
+        out, PAPER, "--vehicles", "external", "--vehicle-urls", urls, *view, timeout_wall=200, figures=True
+    )
     assert code == 0, text[-4000:]
     assert s["failures"] == []
     assert all(a is not None for a in s["arrival_s"])
@@ -63,4 +65,5 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert "connected to px4" in connected
     served = info["view"]
     assert served["url"].startswith("http://127.0.0.1:"), served
+    assert "view feed stopped" not in text, text[-2000:]
     assert recording_problems(out, tuple(range(1, 6))) == []

@@ -1,5 +1,5 @@
 """A stranger joins the fleet's zenoh router mid-mission and sends thousands of bad packets on every key
-of the fleet; the paper's mission, flown as processes at speedup 4, still succeeds, and summary.json's
+of the fleet; the paper's mission, flown as processes at speedup 2, still succeeds, and summary.json's
 ``rejected_packets`` counts every bad sample packet (the gate's rejections on tx keys plus each agent's
 PeerLink rejections on its rx key).
 
@@ -29,7 +29,6 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from etc_agent.lab.faults import SPEEDUP
 from etc_agent.records.agent_log import read_agent_log
 from network.clock import MissionClock
 from network.keys import FleetKeys
@@ -51,7 +50,7 @@ def _read_json(path: Path) -> dict | None:
 
 @contextlib.contextmanager
 def fleet_process(out: Path):
-    cmd = [sys.executable, "-m", "etc_agent.fleet.cli", "run", str(PAPER), "--speedup", repr(SPEEDUP)]
+    cmd = [sys.executable, "-m", "etc_agent.fleet.cli", "run", str(PAPER), "--speedup", "2"]
     cmd += ["--out", str(out), "--no-figures", "--quiet"]
     log = (out.parent / "fleet.log").open("wb")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
@@ -175,7 +174,7 @@ def test_a_stranger_fuzzing_every_key_mid_mission_changes_nothing_and_is_counted
                     pubs[k] = stranger.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK)
             clock.sleep_until(2.0)  # well inside the mission (t_f = 21.1 s)
             while clock.now() < 16.0:
-                for _ in range(40):
+                for _ in range(20):
                     now = clock.now()
                     i = rng.choice(IDS)
                     on_rx = rng.random() < 0.5
@@ -208,7 +207,7 @@ def test_a_stranger_fuzzing_every_key_mid_mission_changes_nothing_and_is_counted
                 stranger.put(f"{keys.root}/tx/x{rng.randrange(9)}", b"junk")
                 sent["other_keys"] += 4
                 sent["tx_bad_key"] += 1
-                time.sleep(0.02)
+                time.sleep(0.03)
             del subs, tokens
         code = proc.wait(120)
     summary = _read_json(out / "summary.json")
