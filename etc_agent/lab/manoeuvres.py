@@ -217,6 +217,7 @@ def s_curve_reference() -> tuple[Callable[[float], tuple[np.ndarray, np.ndarray,
         curvature_vec = (ddp - np.dot(ddp, tangent) * tangent) / (n * n)  # d^2 p / ds^2
         return p, tangent * v, curvature_vec * v * v + tangent * a
 
+    ref(0.0)  # the curve's compiled evaluation made ready here, not at the first setpoint of a flight
     return ref, profile.total
 
 

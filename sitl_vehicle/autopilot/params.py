@@ -5,7 +5,8 @@ Values are stored in the real autopilot's units (ArduCopter: cm, cm/s, centidegr
 ``Limits`` turns them into the SI figures the autopilot uses; ``psc_params`` gives the ArduCopter
 position controller's (``sitl_vehicle.dynamics.guided_psc``): PSC_POSXY_P, PSC_VELXY_P/I/D/IMAX/FLTE/FLTD,
 PSC_POSZ_P, PSC_VELZ_P/I/IMAX, PSC_ACCZ_P/I/IMAX/FLTE, PSC_JERK_XY/Z, WPNAV_SPEED(_UP/_DN),
-WPNAV_ACCEL(_Z), ANGLE_MAX and ATC_INPUT_TC, with ArduCopter 4.7's defaults (as its SITL reports them);
+WPNAV_ACCEL(_Z), ANGLE_MAX, ATC_INPUT_TC and ATC_SLEW_YAW, with ArduCopter 4.7's defaults (as its SITL
+reports them);
 ``px4_gains`` the cascade's under PX4's names (MPC_XY_P, MPC_XY_VEL_*_ACC, MPC_Z_P, MPC_Z_VEL_*_ACC), with
 PX4 v1.15's defaults; ``sih_params`` the read-only SIH_* airframe figures a PX4 SIH vehicle reports.
 
@@ -77,6 +78,7 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
         "PSC_JERK_XY": Param(5.0, MAV_PARAM_TYPE_REAL32, 1.0, 20.0),
         "PSC_JERK_Z": Param(5.0, MAV_PARAM_TYPE_REAL32, 5.0, 50.0),
         "ATC_INPUT_TC": Param(0.15, MAV_PARAM_TYPE_REAL32, 0.0, 1.0),
+        "ATC_SLEW_YAW": Param(6000.0, MAV_PARAM_TYPE_REAL32, 500.0, 18000.0),
     }
 
 
@@ -179,6 +181,7 @@ def psc_params(table: ParamTable) -> PscParams:
         accel_z=g("WPNAV_ACCEL_Z") / 100.0,
         angle_max=math.radians(g("ANGLE_MAX") / 100.0),
         input_tc=g("ATC_INPUT_TC"),
+        slew_yaw=math.radians(g("ATC_SLEW_YAW") / 100.0),
     )
 
 

@@ -227,12 +227,14 @@ def _outer(c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, b: np.n
     has_pos = c[C_HAS_POS] != 0.0
 
     if k[K_HAS_PSC] != 0.0:
+        s -= pk[psc_k.K_TARGET_DELAY]  # ArduCopter takes a streamed target this much after it was sent
         h = 0.5 * s * s
         fx, fy, fz = psc_k.psc_update(
             ps, pk, has_pos, px0 + vx0 * s + ax_r * h, py0 + vy0 * s + ay_r * h, pz0 + vz0 * s + az_r * h,
-            vx_r, vy_r, vz_r, ax_r, ay_r, az_r, b[bk.PX], b[bk.PY], b[bk.PZ], b[bk.VX], b[bk.VY], b[bk.VZ],
-            b[bk.AZ], mass, dt,
+            vx0 + ax_r * s, vy0 + ay_r * s, vz0 + az_r * s, ax_r, ay_r, az_r, b[bk.PX], b[bk.PY], b[bk.PZ],
+            b[bk.VX], b[bk.VY], b[bk.VZ], b[bk.AZ], mass, dt,
         )  # fmt: skip
+        yaw_r = psc_k.psc_yaw(ps, pk, yaw_r, dt)
         _thrust_and_attitude(c, k, pk, fx, fy, fz, ps[psc_k.LEAN_LIMITED] != 0.0, yaw_r, dt, False)
         return
 

@@ -16,7 +16,7 @@ target propagated kinematically, see ``controller.py``) and the vehicle's ``(p, 
    (WPNAV_ACCEL) and the jerk limit ``J`` (PSC_JERK_XY):
 
        v_s = v_c + sqrt_ctrl(p_c - p_t; k_sp, A/2)           (closing velocity; braking at A/2 far away)
-       a_s = a_c + k_sv (v_s - v_t),   |a_s| <= A            (norm-limited horizontally)
+       a_s = a_c + k_sv (v_s - v_t),   |k_sv (v_s - v_t)| <= A   (the correction norm-limited, not a_c)
        a_t <- a_t + clamp(a_s - a_t, J dt),   v_t <- v_t + a_t dt,   p_t <- p_t + v_t dt
 
    with ``k_sv = J / A`` (the shaping's velocity time constant is that of the jerk limit) and
@@ -25,7 +25,13 @@ target propagated kinematically, see ``controller.py``) and the vehicle's ``(p, 
    coordination moves the commanded position off its velocity's integral; a position-only target, the
    GUID_TIMEOUT stop) closes at up to ``A/2`` with jerk-limited onsets: ArduCopter SITL closes half of a
    2 m step ahead in its commanded position at 7 m/s in 1.3 s and 90 % in 2.1 s, this model in 1.32 s and
-   2.02 s.
+   2.02 s.  The limit A bounds the correction only: on the S curve of ``bench/fidelity.py`` ArduCopter
+   SITL's desired acceleration (PSCN/PSCE DA) follows a commanded 3.4 m/s^2 across the path, and a target
+   capped at A there leaves the curve by 1.8 m where ArduCopter stays within 0.75 m.  A velocity-only
+   command has no position to close (``v_s = v_c``) but the target position still integrates the target
+   velocity, so that step 2 pulls the vehicle to the velocity's integral, as ArduCopter's desired
+   position (PSCN DP) does: 2.8 m behind it when the stream brakes, where following the velocity alone
+   lags 4.1 m.
 2. **Position P** (PSC_POSXY_P, PSC_POSZ_P): ``v_r = v_t + sqrt_ctrl(p_t - p; Kp, A)``, the horizontal
    norm limited to WPNAV_SPEED, the vertical to WPNAV_SPEED_UP / WPNAV_SPEED_DN.
 3. **Velocity PID** (PSC_VELXY_P/I/D, PSC_VELXY_IMAX, PSC_VELXY_FLTE/FLTD): the error ``e = v_r - v``
@@ -39,7 +45,16 @@ target propagated kinematically, see ``controller.py``) and the vehicle's ``(p, 
    I_a``, ``I_a' = ACCZ_I e_a``, ``|I_a| <= ACCZ_IMAX`` (as a fraction of g: 800 / 1000 = 0.8 g).
 
 The force is ``f = m (a_r,x, a_r,y, a_thrust - g)`` (NED); the caller turns it into an attitude, which
-ArduCopter shapes with ATC_INPUT_TC (``controller.py``).
+ArduCopter shapes with ATC_INPUT_TC (``controller.py``), at the heading of :func:`psc_yaw`: the command's,
+or for a command without one ArduCopter's default in GUIDED, facing the direction of motion (turning at
+ATC_SLEW_YAW, 60 deg/s, as ArduCopter SITL's ATT records show; once the target velocity passes 0.75 m/s,
+where ArduCopter SITL starts its turns).  A heading that is never held drifts in a crosswind, and the drag
+along the body axes with it: 0.18 m across the line where ArduCopter SITL, facing its motion, drifts 0.08.
+
+The command is followed ``target_delay`` (10 ms) late: ArduCopter SITL takes a streamed target a median
+5.6 ms (speedup 1), 8.2 ms (2) and 11-13 ms (5) after the LOCAL_POSITION_NED its client answered (its
+GUIP records against the line's reference), which holds it about 0.07 m further behind at 7 m/s; with
+ArduCopter's own GUIP targets replayed into this model the cruise RMS error is 0.31 m against its 0.32.
 
 The loops are compiled kernels (``network.jit.kernel``) on the controller's state in one float array
 (``PSC_*`` indices) and its parameters in another (:func:`psc_constants`); :class:`GuidedPositionControl`
@@ -56,6 +71,9 @@ import numpy as np
 
 from network.jit import kernel
 
+#: m/s: the target velocity above which a heading-free command turns the vehicle to face it (fitted:
+#: ArduCopter SITL starts turning when its desired velocity passes 0.7-0.8 m/s).
+LOOK_AHEAD_SPEED = 0.75
 #: k_sp / k_sv: the target closes a gap to the commanded position at 1/s (fitted to ArduCopter SITL's
 #: closing of a 2 m step, ``bench/guided_response.py``).
 SHAPE_POS_RATIO = 0.5
@@ -89,22 +107,27 @@ class PscParams:
     accel_z: float = 1.0  # WPNAV_ACCEL_Z, m/s^2
     angle_max: float = math.radians(30.0)  # ANGLE_MAX, rad
     input_tc: float = 0.15  # ATC_INPUT_TC, s (used by the attitude stage in controller.py)
+    slew_yaw: float = math.radians(60.0)  # ATC_SLEW_YAW (6000 cdeg/s), rad/s: the look-ahead heading's rate
+    #: s, not a parameter: how long after the telemetry a client answered ArduCopter takes the target (the
+    #: command is followed as it was this long before, along its own kinematics; fitted, module docstring)
+    target_delay: float = 0.010
 
 
 #: The state of the loops, one float each (flags 0 or 1): the shaped target, the integrators and filters.
 PSC_FIELDS = (
     "engaged", "ptx", "pty", "ptz", "vtx", "vty", "vtz", "atx", "aty", "atz", "iex", "iey", "iez",
     "efx", "efy", "efz", "dfx", "dfy", "ia", "azf", "lean_limited", "filters_dt", "ke", "kd", "ka",
+    "yaw_free", "yaw_ok", "yaw_t",
 )  # fmt: skip
 (ENGAGED, PT, _PTY, _PTZ, VT, _VTY, _VTZ, AT, _ATY, _ATZ, IE, _IEY, _IEZ, EF, _EFY, _EFZ, DF, _DFY, IA, AZF,
- LEAN_LIMITED, FILTERS_DT, KE, KD, KA) = range(len(PSC_FIELDS))  # fmt: skip
+ LEAN_LIMITED, FILTERS_DT, KE, KD, KA, YAW_FREE, YAW_OK, YAW_T) = range(len(PSC_FIELDS))  # fmt: skip
 PSC_SIZE = len(PSC_FIELDS)
 #: Indices of :func:`psc_constants`: PscParams' fields in order, then gravity.
 (K_POS_XY_P, K_VEL_XY_P, K_VEL_XY_I, K_VEL_XY_D, K_VEL_XY_IMAX, K_VEL_XY_FILT, K_VEL_XY_FILT_D, K_POS_Z_P,
  K_VEL_Z_P, K_VEL_Z_I, K_VEL_Z_IMAX, K_ACC_Z_P, K_ACC_Z_I, K_ACC_Z_IMAX, K_ACC_Z_FILT, K_JERK_XY, K_JERK_Z,
- K_SPEED_XY, K_SPEED_UP, K_SPEED_DOWN, K_ACCEL_XY, K_ACCEL_Z, K_ANGLE_MAX, K_INPUT_TC,
- K_GRAVITY) = range(25)  # fmt: skip
-PSC_CONSTANTS = 25
+ K_SPEED_XY, K_SPEED_UP, K_SPEED_DOWN, K_ACCEL_XY, K_ACCEL_Z, K_ANGLE_MAX, K_INPUT_TC, K_SLEW_YAW,
+ K_TARGET_DELAY, K_GRAVITY) = range(27)  # fmt: skip
+PSC_CONSTANTS = 27
 
 
 def psc_constants(params: PscParams, gravity: float) -> np.ndarray:
@@ -136,6 +159,7 @@ def _lowpass(dt: float, hz: float) -> float:
 def psc_reset(s: np.ndarray) -> None:
     """Forget the target and zero the integrators and filters; the next update starts from the vehicle."""
     s[ENGAGED : AZF + 1] = 0.0
+    s[YAW_OK] = 0.0
 
 
 @kernel
@@ -156,8 +180,6 @@ def _shape(
     vcz: float, acx: float, acy: float, acz: float, px: float, py: float, pz: float, dt: float,
 ) -> None:  # fmt: skip
     """Step 1: move the internal target towards the command within A and J."""
-    if not has_pc:  # velocity-only command: no position to close; the target stays on the vehicle
-        s[PT], s[PT + 1], s[PT + 2] = px, py, pz
     # horizontal
     a_lim, j = k[K_ACCEL_XY], k[K_JERK_XY]
     ksv = j / a_lim
@@ -170,11 +192,13 @@ def _shape(
             sc = sqrt_ctrl(d, ksp, 0.5 * a_lim) / d
             vsx += sc * ex
             vsy += sc * ey
-    asx = acx + ksv * (vsx - s[VT])
-    asy = acy + ksv * (vsy - s[VT + 1])
+    asx = ksv * (vsx - s[VT])
+    asy = ksv * (vsy - s[VT + 1])
     n = math.hypot(asx, asy)
     if n > a_lim:
         asx, asy = asx * a_lim / n, asy * a_lim / n
+    asx += acx
+    asy += acy
     dax, day = asx - s[AT], asy - s[AT + 1]
     n = math.hypot(dax, day)
     step = j * dt
@@ -185,6 +209,8 @@ def _shape(
     # vertical: not shaped (the target is the command; see the module docstring)
     if has_pc:
         s[PT + 2] = pcz
+    else:
+        s[PT + 2] += vcz * dt
     s[VT + 2], s[AT + 2] = vcz, acz
     for i in range(2):
         s[PT + i] += (s[VT + i] + 0.5 * s[AT + i] * dt) * dt
@@ -260,6 +286,24 @@ def psc_update(
     return mass * out0, mass * out1, mass * (athr - g)
 
 
+@kernel
+def psc_yaw(s: np.ndarray, k: np.ndarray, yaw_cmd: float, dt: float) -> float:
+    """The heading the attitude stage is to hold (rad): the command's ``yaw_cmd``, or with ``yaw_free`` (the
+    command gives no heading) ArduCopter's default in GUIDED: the heading target turns towards the
+    direction of the target velocity once that is faster than LOOK_AHEAD_SPEED, by at most ATC_SLEW_YAW,
+    and is held while slower."""
+    if s[YAW_FREE] == 0.0 or s[YAW_OK] == 0.0:
+        s[YAW_OK] = 1.0
+        s[YAW_T] = yaw_cmd
+        return yaw_cmd
+    vx, vy = s[VT], s[VT + 1]
+    if vx * vx + vy * vy > LOOK_AHEAD_SPEED * LOOK_AHEAD_SPEED:
+        d = (math.atan2(vy, vx) - s[YAW_T] + math.pi) % (2.0 * math.pi) - math.pi
+        step = k[K_SLEW_YAW] * dt
+        s[YAW_T] = (s[YAW_T] + max(-step, min(step, d)) + math.pi) % (2.0 * math.pi) - math.pi
+    return s[YAW_T]
+
+
 class GuidedPositionControl:
     """The shaped target and the loops of the module docstring for one vehicle; :meth:`update` once per
     outer step.  ``state`` and ``constants`` are its arrays (the fleet may hand it rows of its own,
@@ -291,6 +335,15 @@ class GuidedPositionControl:
     @property
     def engaged(self) -> bool:
         return bool(self.state[ENGAGED])
+
+    @property
+    def yaw_free(self) -> bool:
+        """The command gives no heading: :func:`psc_yaw` faces the target velocity."""
+        return bool(self.state[YAW_FREE])
+
+    @yaw_free.setter
+    def yaw_free(self, free: bool) -> None:
+        self.state[YAW_FREE] = 1.0 if free else 0.0
 
     @property
     def lean_limited(self) -> bool:

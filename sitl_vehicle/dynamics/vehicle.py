@@ -164,6 +164,8 @@ class Vehicle:
         """Follow ``sp`` from now on (held, and propagated, until replaced); ValueError on bad values."""
         pos, vel, acc = _vec3("pos", sp.pos), _vec3("vel", sp.vel), _vec3("acc", sp.acc)
         yaw, yaw_rate = _scalar("yaw", sp.yaw), _scalar("yaw_rate", sp.yaw_rate)
+        if self.controller.psc is not None:  # no heading given: ArduCopter's GUIDED faces the velocity
+            self.controller.psc.yaw_free = yaw is None and yaw_rate is None
         if yaw is None:
             yaw = self.euler[2]
         self.controller.set_target(pos, vel, acc, yaw, yaw_rate)

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from etc_agent.lab import manoeuvres as mv
 from sitl_vehicle.autopilot.params import ParamTable, psc_params
 from sitl_vehicle.dynamics.airframe import ARDUCOPTER_SITL_QUAD
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl, PscParams, sqrt_ctrl
@@ -26,7 +27,7 @@ def test_sqrt_ctrl_is_odd_monotone_and_linear_near_zero(err, kp, accel):
 
 
 @given(st.floats(-5, 5), st.floats(-5, 5), st.floats(-3, 3))
-def test_shaped_acceleration_respects_the_jerk_and_acceleration_limits(vx, px, ax):
+def test_shaped_acceleration_respects_the_jerk_and_correction_limits(vx, px, ax):
     q = PscParams()
     psc = GuidedPositionControl(q)
     dt = 0.005
@@ -34,7 +35,7 @@ def test_shaped_acceleration_respects_the_jerk_and_acceleration_limits(vx, px, a
     for _ in range(200):
         psc.update((px, 0.0, -10.0), (vx, 0.0, 0.0), (ax, 0.0, 0.0), (0, 0, -10.0), (0, 0, 0), 0.0, 1.5, dt)
         a = math.hypot(psc.at[0], psc.at[1])
-        assert a <= q.accel_xy + 1e-9
+        assert a <= q.accel_xy + abs(ax) + 1e-9  # WPNAV_ACCEL bounds the correction, not the command's
         if prev is not None:
             assert math.hypot(psc.at[0] - prev[0], psc.at[1] - prev[1]) <= q.jerk_xy * dt + 1e-9
         prev = tuple(psc.at[:2])
@@ -119,3 +120,87 @@ def test_guid_timeout_stop_returns_to_the_propagated_point():
         peak = max(peak, v.position_ned[0])
     assert 8.0 < peak < 16.0  # 7 m/s braked at about 2.5 m/s^2 with jerk-limited onset
     assert abs(v.position_ned[0]) < 0.5
+
+
+def test_commanded_acceleration_beyond_wpnav_accel_reaches_the_target():
+    # ArduCopter SITL's desired acceleration follows a 3.4 m/s^2 commanded one on the S curve
+    # (WPNAV_ACCEL 2.5 m/s^2): the limit is on the shaping's correction
+    psc = GuidedPositionControl(PscParams())
+    a, dt = 3.5, 0.005
+    for k in range(1600):  # 8 s: the jerk-limited onset's lag made up
+        t = k * dt
+        psc.update((0.0, 0.5 * a * t * t, -10.0), (0.0, a * t, 0.0), (0.0, a, 0.0), (0, 0, -10.0), (0, 0, 0),
+                   0.0, 1.5, dt)  # fmt: skip
+    assert psc.at[1] == pytest.approx(a, abs=0.05)
+
+
+def _fly(v: Vehicle, m: mv.Manoeuvre, hz: float = 50.0) -> mv.Track:
+    """Hover at 10 m, then stream ``m`` (setpoints held between updates), as a client does."""
+    p0 = np.array([0.0, 0.0, -10.0])
+    v.physics.set_state(position=p0, motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    v.set_setpoint(Setpoint(pos=p0, vel=np.zeros(3), acc=np.zeros(3), yaw=0.0))
+    v.step(3.0)
+    tr = mv.Track(m.name)
+    for k in range(int(m.record_s * hz)):
+        t = k / hz
+        tr.t.append(t)
+        tr.pos.append(tuple(v.position_ned - p0))
+        tr.vel.append(tuple(v.velocity_ned))
+        if t <= m.stream_s:
+            c = m.command(t)
+            pos = None if c.pos is None else p0 + c.pos
+            v.set_setpoint(Setpoint(pos=pos, vel=None if c.vel is None else np.array(c.vel),
+                                    acc=None if c.acc is None else np.array(c.acc)))  # fmt: skip
+        v.step(1.0 / hz)
+    return tr
+
+
+def test_velocity_only_stream_is_followed_to_its_integral():
+    # ArduCopter SITL: 2.8 m behind the velocity's integral when the braking starts, 0.15 m off it at the
+    # end (bench/fidelity.py); following the velocity alone, with no position target, lags 4.1 m
+    figs = mv.velocity_figures(_fly(_arducopter(), mv.velocity_only(1.0)))
+    assert 2.2 < figs["pos_lag_brake"] < 3.5
+    assert figs["pos_offset_end"] < 0.3
+
+
+def test_s_curve_is_followed_across_the_path_as_arducopter_does():
+    # ArduCopter SITL: 0.46 m RMS, 0.75 m at most (bench/fidelity.py); a shaping that caps the commanded
+    # acceleration at WPNAV_ACCEL leaves the curve by 1.8 m
+    m = mv.s_curve()
+    figs = mv.curve_figures(_fly(_arducopter(), m), m, mv.s_curve_reference()[1])
+    assert figs["rms"] < 0.6 and figs["max"] < 0.95
+
+
+def test_heading_free_targets_turn_the_vehicle_to_face_its_velocity_at_atc_slew_yaw():
+    # ArduCopter SITL in GUIDED with the yaw ignored turns to face its motion at about 60 deg/s
+    v = _arducopter()
+    yaws = []
+    m = mv.line(-1.0)  # south
+    p0 = np.array([0.0, 0.0, -10.0])
+    v.physics.set_state(position=p0, motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    v.set_setpoint(Setpoint(pos=p0, vel=np.zeros(3), acc=np.zeros(3), yaw=0.0))
+    v.step(3.0)
+    for k in range(300):
+        c = m.command(k * 0.02)
+        v.set_setpoint(Setpoint(pos=p0 + c.pos, vel=np.array(c.vel), acc=np.array(c.acc)))
+        v.step(0.02)
+        yaws.append(v.euler[2])
+    assert abs(abs(yaws[-1]) - math.pi) < math.radians(3.0)
+    rates = np.abs(np.diff(np.unwrap(yaws))) / 0.02
+    assert rates.max() < math.radians(75.0)  # slewed, not stepped
+    assert 2.5 < next(i for i, y in enumerate(yaws) if abs(y) > math.radians(170.0)) * 0.02 < 4.5
+
+
+def test_a_given_heading_is_held():
+    v = _arducopter()
+    m = mv.line(-1.0)
+    p0 = np.array([0.0, 0.0, -10.0])
+    v.physics.set_state(position=p0, motors=(v.airframe.hover_command,) * 4)
+    v.set_motors_armed(True)
+    for k in range(300):
+        c = m.command(k * 0.02)
+        v.set_setpoint(Setpoint(pos=p0 + c.pos, vel=np.array(c.vel), acc=np.array(c.acc), yaw=0.3))
+        v.step(0.02)
+    assert v.euler[2] == pytest.approx(0.3, abs=0.05)  # not turned south
