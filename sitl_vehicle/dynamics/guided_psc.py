@@ -52,9 +52,9 @@ where ArduCopter SITL starts its turns).  A heading that is never held drifts in
 along the body axes with it: 0.18 m across the line where ArduCopter SITL, facing its motion, drifts 0.08.
 
 The command is followed ``target_delay`` (10 ms) late: ArduCopter SITL takes a streamed target a median
-5.6 ms (speedup 1), 8.2 ms (2) and 11-13 ms (5) after the LOCAL_POSITION_NED its client answered (its
-GUIP records against the line's reference), which holds it about 0.07 m further behind at 7 m/s; with
-ArduCopter's own GUIP targets replayed into this model the cruise RMS error is 0.31 m against its 0.32.
+5.6 ms (speedup 1), 8.2 ms (2) and 11-15 ms (5) after the LOCAL_POSITION_NED its client answered, which
+holds it about 0.07 m further behind at 7 m/s; set on ArduCopter's own received targets at their log
+times, this model's cruise RMS error is ArduCopter's (``bench/arducopter_log.py``: 0.31 against 0.35 m).
 
 The loops are compiled kernels (``network.jit.kernel``) on the controller's state in one float array
 (``PSC_*`` indices) and its parameters in another (:func:`psc_constants`); :class:`GuidedPositionControl`
