@@ -7,13 +7,16 @@ control that flies it, and what of both the autopilot's parameters set.
 * ``arducopter``: ArduCopter's GUIDED position control (``guided_psc.py``, PSC_* / WPNAV_* / ANGLE_MAX)
   on the drag of ArduPilot's own SITL quadrotor (``airframe.ARDUCOPTER_SITL_QUAD``); the ArduCopter
   personality, and its default.  Fitted against ArduCopter SITL (``bench/guided_response.py``).
-* ``px4``: PX4's multicopter position control as the cascade under PX4's gains and without a drag model
-  (``params.px4_gains``: MPC_XY_P, MPC_XY_VEL_P_ACC / I_ACC, MPC_Z_*), on PX4 SIH's quadrotor
-  (``airframe.PX4_SIH_QUAD``: 1 kg, 1 N/(m/s) of linear drag), whose SIH_MASS and SIH_KDV the vehicle
-  then reports as PX4 SIH does (so an agent feeds that drag forward as it does on PX4 SIH); the PX4
-  personality.  Not its default yet: with that drag fed forward it tracks far better than PX4 SIH does
-  (the paper mission's path error 0.31 m against 0.86 m), so its fleet arrives 0.24 s early where PX4
-  SIH's arrives within 0.1 s; the PX4 personality flies ``ideal`` until the model is fitted.
+* ``px4``: PX4's multicopter position control (``px4_mpc.py``: the offboard setpoint held as it came,
+  MPC_XY_P / MPC_Z_P, the MPC_XY_VEL_P/I/D_ACC velocity PID with D on the measured acceleration, PX4's
+  decoupled tilt MPC_ACC_DECOUPLE, MPC_TILTMAX_AIR, tracking anti-windup; no drag model) flying the state
+  of PX4 SIH's estimator (``px4_estimator.py``: a position leading the airframe by EKF2_GPS_DELAY times
+  its speed, a wandering heading error), on PX4 SIH's quadrotor (``airframe.PX4_SIH_QUAD``: 1 kg,
+  1 N/(m/s) of linear drag), whose SIH_MASS and SIH_KDV the vehicle reports as PX4 SIH does (so an agent
+  feeds that drag forward as it does on PX4 SIH); the PX4 personality.  Measured against PX4 SIH
+  (``bench/guided_response.py --targets px4 bundled-px4 [--drag-ff]``); not the personality's default:
+  with the drag fed forward its cruise error is a third of PX4 SIH's (whose estimator also biases its
+  vertical velocity at a lean, not modelled) and it stops later after the offboard stream ends.
 
 :func:`build_vehicle` makes the vehicle core from a model and a parameter table, :func:`apply_params`
 applies a PARAM_SET to a running one; the process (``sitl_vehicle.process.cli``) and the in-process fleet
@@ -26,7 +29,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from sitl_vehicle.autopilot.params import Param, ParamTable, psc_params, px4_gains, sih_params
+from sitl_vehicle.autopilot.params import Param, ParamTable, psc_params, px4_mc_params, sih_params
 from sitl_vehicle.dynamics.airframe import (
     ARDUCOPTER_SITL_QUAD,
     IRIS,
@@ -42,23 +45,23 @@ from sitl_vehicle.dynamics.wind import WindModel
 @dataclass(frozen=True)
 class FlightModel:
     """One entry of the module docstring: its name, airframe, the personality it needs (None: either),
-    and whether it flies ArduCopter's GUIDED control (``psc``) or the cascade under PX4's gains."""
+    and whether it flies ArduCopter's GUIDED control (``psc``) or PX4's position control (``px4``)."""
 
     name: str
     airframe: Airframe
     personality: str | None = None
     psc: bool = False
-    px4_gains: bool = False
+    px4: bool = False
 
     def extra_params(self) -> dict[str, Param]:
         """The parameters the vehicle answers besides its personality's (PX4 SIH's airframe figures)."""
-        return sih_params(self.airframe) if self.px4_gains else {}
+        return sih_params(self.airframe) if self.px4 else {}
 
 
 MODELS: dict[str, FlightModel] = {
     "ideal": FlightModel("ideal", IRIS),
     "arducopter": FlightModel("arducopter", ARDUCOPTER_SITL_QUAD, "ardupilot", psc=True),
-    "px4": FlightModel("px4", PX4_SIH_QUAD, "px4", px4_gains=True),
+    "px4": FlightModel("px4", PX4_SIH_QUAD, "px4", px4=True),
 }
 
 
@@ -122,18 +125,17 @@ def build_vehicle(
         model.airframe,
         wind=wind,
         rate_hz=rate_hz,
-        gains=px4_gains(params) if model.px4_gains else None,
         limits=controller_limits(params),
         psc=psc_params(params) if model.psc else None,
+        px4=px4_mc_params(params) if model.px4 else None,
     )
 
 
 def apply_params(vehicle: Vehicle, model: FlightModel, params: ParamTable) -> None:
-    """After a PARAM_SET: the controller's limits, and the model's gains or ArduCopter's position-control
-    parameters."""
+    """After a PARAM_SET: the controller's limits, and ArduCopter's or PX4's position-control parameters."""
     ctrl = vehicle.controller
     ctrl.limits = controller_limits(params, ctrl.limits)
     if model.psc and ctrl.psc is not None:
         ctrl.psc.params = psc_params(params)
-    if model.px4_gains:
-        ctrl.gains = px4_gains(params, ctrl.gains)
+    if model.px4 and ctrl.px4 is not None:
+        ctrl.px4.params = px4_mc_params(params)

@@ -6,8 +6,11 @@ Values are stored in the real autopilot's units (ArduCopter: cm, cm/s, centidegr
 position controller's (``sitl_vehicle.dynamics.guided_psc``): PSC_POSXY_P, PSC_VELXY_P/I/D/IMAX/FLTE/FLTD,
 PSC_POSZ_P, PSC_VELZ_P/I/IMAX, PSC_ACCZ_P/I/IMAX/FLTE, PSC_JERK_XY/Z, WPNAV_SPEED(_UP/_DN),
 WPNAV_ACCEL(_Z), ANGLE_MAX and ATC_INPUT_TC, with ArduCopter 4.7's defaults (as its SITL reports them);
-``px4_gains`` the cascade's under PX4's names (MPC_XY_P, MPC_XY_VEL_*_ACC, MPC_Z_P, MPC_Z_VEL_*_ACC), with
-PX4 v1.15's defaults; ``sih_params`` the read-only SIH_* airframe figures a PX4 SIH vehicle reports.
+``px4_mc_params`` PX4's multicopter position control's (``sitl_vehicle.dynamics.px4_mpc``): MPC_XY_P,
+MPC_XY_VEL_P/I/D_ACC, MPC_Z_P, MPC_Z_VEL_P/I/D_ACC, MPC_VELD_LP, MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN,
+MPC_ACC_DECOUPLE, MPC_TILTMAX_AIR, MPC_THR_MIN/MAX and the estimator's EKF2_GPS_DELAY (ms), with PX4
+v1.15's defaults (COM_OF_LOSS_T as its SITL sets it at boot, 0.5 s); ``sih_params`` the read-only
+SIH_* airframe figures a PX4 SIH vehicle reports.
 
 Wire encoding of PARAM_VALUE.param_value (a float32 field):
 * ArduPilot casts every value to float ("C cast"), whatever its declared type;
@@ -17,14 +20,13 @@ Wire encoding of PARAM_VALUE.param_value (a float32 field):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import struct
 from dataclasses import dataclass
 
-from sitl_vehicle.dynamics.airframe import STANDARD_GRAVITY, Airframe
-from sitl_vehicle.dynamics.controller import ControllerGains
+from sitl_vehicle.dynamics.airframe import Airframe
 from sitl_vehicle.dynamics.guided_psc import PscParams
+from sitl_vehicle.dynamics.px4_mpc import Px4McParams
 
 MAV_PARAM_TYPE_INT8 = 2
 MAV_PARAM_TYPE_INT16 = 4
@@ -83,7 +85,7 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
 def _px4(sysid: int) -> dict[str, Param]:
     return {
         "MAV_SYS_ID": Param(sysid, MAV_PARAM_TYPE_INT32, 1, 250),
-        "COM_OF_LOSS_T": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "COM_OF_LOSS_T": Param(0.5, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),  # as PX4 SITL sets it at boot
         "COM_OBL_RC_ACT": Param(0, MAV_PARAM_TYPE_INT32, 0, 7),
         "COM_DISARM_LAND": Param(2.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
         "COM_DISARM_PRFLT": Param(10.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
@@ -101,9 +103,16 @@ def _px4(sysid: int) -> dict[str, Param]:
         "MPC_XY_P": Param(0.95, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
         "MPC_XY_VEL_P_ACC": Param(1.8, MAV_PARAM_TYPE_REAL32, 1.2, 5.0),
         "MPC_XY_VEL_I_ACC": Param(0.4, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "MPC_XY_VEL_D_ACC": Param(0.2, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
         "MPC_Z_P": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.1, 1.5),
         "MPC_Z_VEL_P_ACC": Param(4.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
         "MPC_Z_VEL_I_ACC": Param(2.0, MAV_PARAM_TYPE_REAL32, 0.2, 3.0),
+        "MPC_Z_VEL_D_ACC": Param(0.0, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
+        "MPC_VELD_LP": Param(5.0, MAV_PARAM_TYPE_REAL32, 0.0, 10.0),
+        "MPC_ACC_DECOUPLE": Param(1, MAV_PARAM_TYPE_INT32, 0, 1),
+        "MPC_THR_MIN": Param(0.12, MAV_PARAM_TYPE_REAL32, 0.05, 1.0),
+        "MPC_THR_MAX": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.0, 1.0),
+        "EKF2_GPS_DELAY": Param(110.0, MAV_PARAM_TYPE_REAL32, 0.0, 300.0),
     }
 
 
@@ -131,22 +140,29 @@ class Limits:
     offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
 
 
-def px4_gains(table: ParamTable, base: ControllerGains | None = None) -> ControllerGains:
-    """The cascade's gains from PX4's multicopter position-control parameters (MPC_XY_P, MPC_XY_VEL_P_ACC,
-    MPC_XY_VEL_I_ACC, MPC_Z_P, MPC_Z_VEL_P_ACC, MPC_Z_VEL_I_ACC; PX4's velocity D terms are not
-    modelled), with no drag model (PX4 has none: its velocity integrator holds the speed against drag,
-    so its bound is the tilt limit's acceleration, MPC_TILTMAX_AIR)."""
+def px4_mc_params(table: ParamTable) -> Px4McParams:
+    """PX4's multicopter position-control parameters in SI units (MPC_TILTMAX_AIR degrees -> rad,
+    EKF2_GPS_DELAY ms -> s)."""
     g = table.get
-    return dataclasses.replace(
-        base or ControllerGains(),
-        pos_p_xy=g("MPC_XY_P"),
-        vel_p_xy=g("MPC_XY_VEL_P_ACC"),
-        vel_i_xy=g("MPC_XY_VEL_I_ACC"),
-        pos_p_z=g("MPC_Z_P"),
-        vel_p_z=g("MPC_Z_VEL_P_ACC"),
-        vel_i_z=g("MPC_Z_VEL_I_ACC"),
-        vel_i_limit=STANDARD_GRAVITY * math.tan(math.radians(g("MPC_TILTMAX_AIR"))),
-        drag_ff=0.0,
+    return Px4McParams(
+        xy_p=g("MPC_XY_P"),
+        xy_vel_p=g("MPC_XY_VEL_P_ACC"),
+        xy_vel_i=g("MPC_XY_VEL_I_ACC"),
+        xy_vel_d=g("MPC_XY_VEL_D_ACC"),
+        z_p=g("MPC_Z_P"),
+        z_vel_p=g("MPC_Z_VEL_P_ACC"),
+        z_vel_i=g("MPC_Z_VEL_I_ACC"),
+        z_vel_d=g("MPC_Z_VEL_D_ACC"),
+        vel_deriv_hz=g("MPC_VELD_LP"),
+        xy_vel_max=g("MPC_XY_VEL_MAX"),
+        z_vel_max_up=g("MPC_Z_VEL_MAX_UP"),
+        z_vel_max_down=g("MPC_Z_VEL_MAX_DN"),
+        acc_decouple=g("MPC_ACC_DECOUPLE") == 1,
+        tilt_max=math.radians(g("MPC_TILTMAX_AIR")),
+        thr_min=g("MPC_THR_MIN"),
+        thr_max=g("MPC_THR_MAX"),
+        gps_delay=g("EKF2_GPS_DELAY") / 1000.0,
+        seed=int(g("MAV_SYS_ID")),
     )
 
 

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from sitl_vehicle.dynamics.airframe import Airframe
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl
 from sitl_vehicle.dynamics.physics import QuadPhysics
+from sitl_vehicle.dynamics.px4_mpc import Px4PositionControl
 
 
 @dataclass(frozen=True)
@@ -104,11 +105,14 @@ class FlightController:
         limits: ControllerLimits | None = None,
         outer_divider: int = 2,
         psc: GuidedPositionControl | None = None,
+        px4: Px4PositionControl | None = None,
     ) -> None:
         self.airframe = af = airframe or Airframe()
         #: ArduCopter's position control (``guided_psc.py``) in place of the position and velocity loops
         #: below, and its attitude input shaping (ATC_INPUT_TC); None = the PX4-like cascade.
         self.psc = psc
+        #: PX4's position control (``px4_mpc.py``) in place of them, fed the setpoint as it came.
+        self.px4 = px4
         if outer_divider < 1:
             raise ValueError(f"outer_divider must be >= 1, got {outer_divider!r}")
         self.outer_divider = int(outer_divider)
@@ -220,6 +224,8 @@ class FlightController:
         self._dz_in: tuple[float, float, float] | None = None  # ATC_INPUT_TC-shaped thrust direction
         if self.psc is not None:
             self.psc.reset()
+        if self.px4 is not None:
+            self.px4.reset()
 
     def set_target(
         self,
@@ -265,6 +271,16 @@ class FlightController:
                 dt,
             )
             self._thrust_and_attitude(fx, fy, fz, self.psc.lean_limited, yaw_r, dt)
+            return
+        if self.px4 is not None:  # PX4's, on its estimate, the setpoint held as it came (px4_mpc.py)
+            a = (b.ax, b.ay, b.az)
+            est = self.px4.estimator
+            p, v = est.estimate((b.px, b.py, b.pz), (b.vx, b.vy, b.vz), a)
+            pos = self.t_pos if self.has_pos else None
+            fx, fy, fz = self.px4.update(pos, self.t_vel, self.t_acc, p, v, a, mass, dt)
+            psi = est.heading_error  # the airframe turned by it from what the autopilot believes
+            fx, fy = est.as_flown(fx, fy, b.ax, b.ay, dt)
+            self._thrust_and_attitude(fx, fy, fz, self.px4.lean_limited, yaw_r + psi, dt)
             return
 
         # Position P -> velocity command, with speed limits.

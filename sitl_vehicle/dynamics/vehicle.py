@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl_vehicle.dynamics.airframe import Airframe
-from sitl_vehicle.dynamics.controller import ControllerGains, ControllerLimits, FlightController
+from sitl_vehicle.dynamics.controller import ControllerGains, ControllerLimits, FlightController, wrap_pi
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl, PscParams
 from sitl_vehicle.dynamics.physics import QuadPhysics, euler_from_quaternion
+from sitl_vehicle.dynamics.px4_mpc import Px4McParams, Px4PositionControl
 from sitl_vehicle.dynamics.wind import WindModel
 
 #: Tilt (rad) beyond which a vehicle on the ground is reported unhealthy.
@@ -35,6 +36,7 @@ class Setpoint:
     as zero), ``yaw(s) = yaw + yaw_rate s``.  So a stream at 50 Hz gives a smooth reference, and a setpoint
     with velocity that is left in place keeps moving: a setpoint timeout must replace it (e.g. ``hold()``).
     With ``pos`` None, ``vel`` (zero if also None) is tracked directly; ``acc`` is a feed-forward.
+    PX4's position control (``px4_mpc.py``) holds it as it came instead, as PX4 does.
     """
 
     pos: np.ndarray | None = None  # (3,) m
@@ -71,7 +73,7 @@ class Vehicle:
 
     Position control: the PX4-like cascade of ``controller.py`` by default; with ``psc`` ArduCopter's
     GUIDED position control (``guided_psc.py``) with those parameters instead (``sitl-vehicle
-    --controller arducopter``)."""
+    --controller arducopter``), with ``px4`` PX4's (``px4_mpc.py``, ``--controller px4``)."""
 
     def __init__(
         self,
@@ -81,6 +83,7 @@ class Vehicle:
         gains: ControllerGains | None = None,
         limits: ControllerLimits | None = None,
         psc: PscParams | None = None,
+        px4: Px4McParams | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -88,8 +91,16 @@ class Vehicle:
         self.wind = wind if wind is not None and not wind.calm else None
         self.rate_hz = float(rate_hz)
         self.physics = QuadPhysics(self.airframe)
-        position_control = None if psc is None else GuidedPositionControl(psc, self.airframe.gravity)
-        self.controller = FlightController(self.airframe, gains, limits, psc=position_control)
+        af = self.airframe
+        position_control = None if psc is None else GuidedPositionControl(psc, af.gravity)
+        full_thrust = 4.0 * af.max_thrust_per_motor
+        px4_control = None if px4 is None else Px4PositionControl(px4, full_thrust, af.gravity)
+        # PX4's position controller runs at its estimator's rate, 125 Hz on SIH (vehicle_local_position
+        # every 8 ms): every third step at 400 Hz.
+        divider = 2 if px4 is None else max(1, round(self.rate_hz / 125.0))
+        self.controller = FlightController(
+            af, gains, limits, outer_divider=divider, psc=position_control, px4=px4_control
+        )
         #: Added to ``time`` to get the wind model's (mission) time.
         self.wind_time_offset = 0.0
         self.motors_armed = False
@@ -133,8 +144,9 @@ class Vehicle:
         """Follow ``sp`` from now on (held, and propagated, until replaced); ValueError on bad values."""
         pos, vel, acc = _vec3("pos", sp.pos), _vec3("vel", sp.vel), _vec3("acc", sp.acc)
         yaw, yaw_rate = _scalar("yaw", sp.yaw), _scalar("yaw_rate", sp.yaw_rate)
-        if yaw is None:
-            yaw = self.euler[2]
+        if yaw is None:  # hold the heading: PX4's position control keeps its heading target
+            held = self.controller.px4 is not None and self.setpoint is not None
+            yaw = self.controller.t_yaw if held else self.euler[2]
         self.controller.set_target(pos, vel, acc, yaw, yaw_rate)
         self.setpoint = sp
 
@@ -157,12 +169,23 @@ class Vehicle:
 
     @property
     def position_ned(self) -> np.ndarray:
+        """The position the autopilot reports and controls: the airframe's, or PX4's estimate of it
+        (``px4_estimator.py``)."""
         b = self.physics
+        px4 = self.controller.px4
+        if px4 is not None:
+            est = px4.estimator.estimate((b.px, b.py, b.pz), (b.vx, b.vy, b.vz), (b.ax, b.ay, b.az))
+            return np.array(est[0])
         return np.array([b.px, b.py, b.pz])
 
     @property
     def velocity_ned(self) -> np.ndarray:
+        """The velocity the autopilot reports and controls (see :attr:`position_ned`)."""
         b = self.physics
+        px4 = self.controller.px4
+        if px4 is not None:
+            est = px4.estimator.estimate((b.px, b.py, b.pz), (b.vx, b.vy, b.vz), (b.ax, b.ay, b.az))
+            return np.array(est[1])
         return np.array([b.vx, b.vy, b.vz])
 
     @property
@@ -177,9 +200,14 @@ class Vehicle:
 
     @property
     def euler(self) -> tuple[float, float, float]:
-        """(roll, pitch, yaw) rad."""
+        """(roll, pitch, yaw) rad, as the autopilot reports them (PX4's heading is its estimate's,
+        ``px4_estimator.py``)."""
         b = self.physics
-        return euler_from_quaternion(b.qw, b.qx, b.qy, b.qz)
+        roll, pitch, yaw = euler_from_quaternion(b.qw, b.qx, b.qy, b.qz)
+        px4 = self.controller.px4
+        if px4 is not None:
+            yaw = wrap_pi(yaw - px4.estimator.heading_error)
+        return roll, pitch, yaw
 
     @property
     def angular_velocity(self) -> np.ndarray:

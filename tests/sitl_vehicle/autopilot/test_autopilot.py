@@ -322,9 +322,9 @@ def test_px4_offboard_needs_a_setpoint_stream_and_fails_safe_when_it_stops():
         sim.target(POS_ONLY, (i * 0.05, 0.0, -2.5))
         sim.run(0.1)
     assert sim.ap.mode is Mode.GUIDED and sim.pos[0] > 1.5
-    sim.run(0.8)
-    assert sim.ap.mode is Mode.GUIDED  # COM_OF_LOSS_T = 1 s not yet over
-    sim.run(0.5)
+    sim.run(0.35)
+    assert sim.ap.mode is Mode.GUIDED  # COM_OF_LOSS_T = 0.5 s (PX4 SITL's) not yet over
+    sim.run(0.3)
     assert sim.ap.mode is Mode.HOLD and sim.ap.counters["offboard_lost"] == 1
     assert any(t.startswith("Failsafe: offboard signal lost") for t in sim.texts())
 

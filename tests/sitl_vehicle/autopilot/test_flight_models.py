@@ -31,18 +31,20 @@ def test_each_model_names_the_personality_it_needs():
     assert set(MODELS) == {"ideal", "arducopter", "px4"}
 
 
-def test_the_px4_model_reports_its_airframe_read_only_and_flies_px4_gains():
+def test_the_px4_model_reports_its_airframe_read_only_and_flies_px4_position_control():
     model = flight_model("px4", "px4")
     params = param_table(model, "px4", 3)
     assert params.get("SIH_MASS") == 1.0 and params.get("SIH_KDV") == 1.0
     assert not params.set("SIH_KDV", 2.0) and params.get("SIH_KDV") == 1.0  # refused, not taken silently
     assert not param_table(flight_model("ideal", "px4"), "px4", 3).has("SIH_KDV")
     vehicle = build_vehicle(model, params)
-    g = vehicle.controller.gains
-    assert (g.pos_p_xy, g.vel_p_xy, g.vel_i_xy, g.drag_ff) == (0.95, 1.8, 0.4, 0.0)
-    assert params.set("MPC_XY_VEL_P_ACC", 2.5)
+    q = vehicle.controller.px4.params
+    assert (q.xy_p, q.xy_vel_p, q.xy_vel_i, q.xy_vel_d, q.acc_decouple) == (0.95, 1.8, 0.4, 0.2, True)
+    assert q.gps_delay == pytest.approx(0.11)  # EKF2_GPS_DELAY 110 ms
+    assert params.set("MPC_XY_VEL_P_ACC", 2.5) and params.set("MPC_ACC_DECOUPLE", 0)
     apply_params(vehicle, model, params)
-    assert vehicle.controller.gains.vel_p_xy == 2.5
+    assert vehicle.controller.px4.params.xy_vel_p == 2.5 and not vehicle.controller.px4.params.acc_decouple
+    assert build_vehicle(flight_model("ideal", "px4"), params).controller.px4 is None
     lim = controller_limits(params)
     assert lim.max_tilt == pytest.approx(math.radians(45.0))
     assert lim.max_accel_xy == pytest.approx(9.80665)  # g tan 45 deg: PX4 bounds by the tilt alone
