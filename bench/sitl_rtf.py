@@ -1,13 +1,14 @@
 """Real-time factor of one SITL quadrotor's physics + flight controller in one process: prints figures.
 
 Real-time factor = simulated seconds / wall seconds (best of ``--repeat`` runs, so other load on a shared
-machine counts as little as possible).  At ``--rate-hz`` (400 Hz default): physics alone, motors at the
-hover command; then for each flight model (``sitl_vehicle.autopilot.flight_models``, default all three)
-``Vehicle.step`` (physics + its position control) hovering on a position setpoint, and flying a 7 m/s
-circle fed by position+velocity+acceleration setpoints at 50 Hz, with turbulence and a steady wind (the
-wind model's cost included).
+machine counts as little as possible); with ``--cpu``, / seconds of this process's CPU time instead (what
+one core gives it, less sensitive to a loaded machine than wall time, though not immune).
+At ``--rate-hz`` (400 Hz default): physics alone, motors at the hover command; then for each flight model
+(``sitl_vehicle.autopilot.flight_models``, default all three) ``Vehicle.step`` (physics + its position
+control) hovering on a position setpoint, and flying a 7 m/s circle fed by position+velocity+acceleration
+setpoints at 50 Hz, with turbulence and a steady wind (the wind model's cost included).
 
-    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...]
+    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...] [--cpu]
 """
 
 from __future__ import annotations
@@ -25,13 +26,14 @@ from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
 
 
-def best_rtf(run: Callable[[], float], repeat: int) -> float:
-    """Best simulated/wall ratio over ``repeat`` calls of ``run`` (which returns simulated seconds)."""
+def best_rtf(run: Callable[[], float], repeat: int, clock: Callable[[], float] = time.perf_counter) -> float:
+    """Best simulated/elapsed ratio over ``repeat`` calls of ``run`` (which returns simulated seconds),
+    elapsed by ``clock`` (wall time by default)."""
     best = 0.0
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         sim = run()
-        best = max(best, sim / (time.perf_counter() - t0))
+        best = max(best, sim / (clock() - t0))
     return best
 
 
@@ -82,16 +84,23 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
+    ap.add_argument("--cpu", action="store_true", help="time by this process's CPU time, not wall time")
     args = ap.parse_args()
-    print(f"real-time factor at {args.rate_hz:g} Hz, {args.seconds:g} s simulated, best of {args.repeat}")
+    clock = time.process_time if args.cpu else time.perf_counter
+    per = "CPU" if args.cpu else "wall"
+    print(
+        f"real-time factor ({per} time) at {args.rate_hz:g} Hz, {args.seconds:g} s simulated,"
+        f" best of {args.repeat}"
+    )
 
     def show(name: str, rtf: float) -> None:
         print(f"  {name:34s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
 
-    show("physics only", best_rtf(lambda: physics_only(args.seconds, args.rate_hz), args.repeat))
+    show("physics only", best_rtf(lambda: physics_only(args.seconds, args.rate_hz), args.repeat, clock))
     for m in args.models:
         for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
-            show(f"{m}: {name}", best_rtf(lambda fn=fn, m=m: fn(m, args.seconds, args.rate_hz), args.repeat))
+            rtf = best_rtf(lambda fn=fn, m=m: fn(m, args.seconds, args.rate_hz), args.repeat, clock)
+            show(f"{m}: {name}", rtf)
 
 
 if __name__ == "__main__":
