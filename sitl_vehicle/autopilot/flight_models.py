@@ -16,7 +16,8 @@ control that flies it, and what of both the autopilot's parameters set.
   feeds that drag forward as it does on PX4 SIH); the PX4 personality.  Measured against PX4 SIH
   (``bench/guided_response.py --targets px4 bundled-px4 [--drag-ff]``); not the personality's default:
   with the drag fed forward its cruise error is a third of PX4 SIH's (whose estimator also biases its
-  vertical velocity at a lean, not modelled) and it stops later after the offboard stream ends.
+  vertical velocity at a lean, not modelled) and it stops sooner after the offboard stream ends (PX4
+  SIH coasts, no horizontal control, where the PX4 personality holds).
 
 :func:`build_vehicle` makes the vehicle core from a model and a parameter table, :func:`apply_params`
 applies a PARAM_SET to a running one; the process (``sitl_vehicle.process.cli``) and the in-process fleet
