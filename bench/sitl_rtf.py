@@ -1,22 +1,29 @@
 """Real-time factor of one SITL quadrotor's physics + flight controller in one process: prints figures.
 
 Real-time factor = simulated seconds / wall seconds (best of ``--repeat`` runs, so other load on a shared
-machine counts as little as possible); with ``--cpu``, / seconds of this process's CPU time instead (what
-one core gives it, less sensitive to a loaded machine than wall time, though not immune).
-At ``--rate-hz`` (400 Hz default): physics alone, motors at the hover command; then for each flight model
-(``sitl_vehicle.autopilot.flight_models``, default all three) ``Vehicle.step`` (physics + its position
-control) hovering on a position setpoint, and flying a 7 m/s circle fed by position+velocity+acceleration
-setpoints at 50 Hz, with turbulence and a steady wind (the wind model's cost included).
+machine counts as little as possible); with ``--cpu``, / seconds of the measuring process's CPU time
+instead (what one core gives it: less sensitive to a loaded machine than wall time, though not immune).
+At ``--rate-hz`` (400 Hz default): physics alone, motors at the hover command; then for each flight
+model (``sitl_vehicle.autopilot.flight_models``, default all three) ``Vehicle.step`` (physics + its
+position control) hovering on a position setpoint, and flying a 7 m/s circle fed by
+position+velocity+acceleration setpoints at 50 Hz, with turbulence and a steady wind (the wind model's
+cost included).
 
-    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...] [--cpu]
+    .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...]
+                                       [--baseline REF] [--cpu]
+
+``--baseline REF`` (e.g. ``main``): the same figures of git revision REF, measured in turns with the
+working tree in fresh processes (``bench/baseline.py``), side by side with the ratio.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -25,15 +32,30 @@ from sitl_vehicle.dynamics.physics import QuadPhysics
 from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
 
+#: Every figure of ``main`` for ``SECONDS``, ``RATE``, ``REPEAT``, ``MODELS``, as JSON; with ``CPU`` the
+#: snippet's fresh process makes ``time.perf_counter`` its CPU clock first, so that any tree's
+#: ``best_rtf`` (the baseline's too) times CPU seconds.
+FIGURES_CODE = """
+import json
+import time
+if CPU:
+    time.perf_counter = time.process_time
+from bench.sitl_rtf import best_rtf, circle, hover, physics_only
+out = {"physics only": best_rtf(lambda: physics_only(SECONDS, RATE), REPEAT)}
+for m in MODELS:
+    for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
+        out[f"{m}: {name}"] = best_rtf(lambda fn=fn, m=m: fn(m, SECONDS, RATE), REPEAT)
+print(json.dumps(out))
+"""
 
-def best_rtf(run: Callable[[], float], repeat: int, clock: Callable[[], float] = time.perf_counter) -> float:
-    """Best simulated/elapsed ratio over ``repeat`` calls of ``run`` (which returns simulated seconds),
-    elapsed by ``clock`` (wall time by default)."""
+
+def best_rtf(run: Callable[[], float], repeat: int) -> float:
+    """Best simulated/wall ratio over ``repeat`` calls of ``run`` (which returns simulated seconds)."""
     best = 0.0
     for _ in range(repeat):
-        t0 = clock()
+        t0 = time.perf_counter()
         sim = run()
-        best = max(best, sim / (clock() - t0))
+        best = max(best, sim / (time.perf_counter() - t0))
     return best
 
 
@@ -84,23 +106,26 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=400.0)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
-    ap.add_argument("--cpu", action="store_true", help="time by this process's CPU time, not wall time")
+    ap.add_argument("--baseline", metavar="REF", help="git revision to measure too (e.g. main)")
+    ap.add_argument("--cpu", action="store_true", help="time by the process's CPU time, not wall time")
     args = ap.parse_args()
-    clock = time.process_time if args.cpu else time.perf_counter
     per = "CPU" if args.cpu else "wall"
     print(
         f"real-time factor ({per} time) at {args.rate_hz:g} Hz, {args.seconds:g} s simulated,"
         f" best of {args.repeat}"
     )
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from bench.baseline import Trees, side_by_side
 
-    def show(name: str, rtf: float) -> None:
-        print(f"  {name:34s} {rtf:7.0f}x  ({1e6 / (rtf * args.rate_hz):.1f} us per step)")
-
-    show("physics only", best_rtf(lambda: physics_only(args.seconds, args.rate_hz), args.repeat, clock))
-    for m in args.models:
-        for name, fn in (("hover", hover), ("7 m/s circle, wind", circle)):
-            rtf = best_rtf(lambda fn=fn, m=m: fn(m, args.seconds, args.rate_hz), args.repeat, clock)
-            show(f"{m}: {name}", rtf)
+    values = (args.seconds, args.rate_hz, args.repeat, args.models, args.cpu)
+    code = "SECONDS, RATE, REPEAT, MODELS, CPU = {!r}, {!r}, {!r}, {!r}, {!r}\n".format(*values)
+    code += FIGURES_CODE
+    with Trees(args.baseline) as trees:
+        before, after = trees.measure(code, key=lambda d: d["physics only"], rounds=2 if args.baseline else 1)
+    print(f"  {'':34s} {'before (' + (args.baseline or '-') + ')':>16s} {'now':>8s} {'ratio':>6s}")
+    for name, rtf in after.items():
+        b, a, r = side_by_side(before and before[name], rtf, "{:.0f}x")
+        print(f"  {name:34s} {b:>16s} {a:>8s} {r:>6s}  ({1e6 / (rtf * args.rate_hz):.2f} us per step now)")
 
 
 if __name__ == "__main__":

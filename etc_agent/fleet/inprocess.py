@@ -31,7 +31,7 @@ from network.packet import Sample
 from network.scenario import Scenario
 from sitl_vehicle.autopilot.flight_models import build_vehicle, flight_model, param_table
 from sitl_vehicle.dynamics.vehicle import Setpoint as VSetpoint
-from sitl_vehicle.dynamics.vehicle import Vehicle
+from sitl_vehicle.dynamics.vehicle import Vehicle, VehicleBatch
 from sitl_vehicle.dynamics.wind import WindModel
 
 
@@ -123,10 +123,10 @@ def run_inprocess(
     for vid, a in agents.items():
         vehicles[vid].command(a.setpoint(k0 * dt), k0 * dt)
     steps = int(round(t_stop / dt))
+    advance = advance_all(vehicles)
     for k in range(k0 + 1, steps + 1):
         t = k * dt
-        for veh in vehicles.values():
-            veh.advance(t)
+        advance(t)
         for d in gate.due(t):
             agents[d.dest].on_packet(d.data, t)
         for vid, a in agents.items():
@@ -190,6 +190,7 @@ class SitlVehicleModel:
         self, vehicle: Vehicle, home_enu: np.ndarray, start_enu: np.ndarray, t0: float = 0.0
     ) -> None:
         self.frame = LocalFrame(np.asarray(home_enu, dtype=float))
+        self._origin = tuple(self.frame.origin_enu.tolist())
         self.v = vehicle
         self.v.wind_time_offset = t0
         a = self.v.airframe
@@ -209,10 +210,35 @@ class SitlVehicleModel:
         return self.frame.position_to_enu(self.v.position_ned), self.frame.vector_to_enu(self.v.velocity_ned)
 
     def command(self, sp: SetpointENU, t: float) -> None:
-        f = self.frame
+        # LocalFrame's conversions on plain floats (the same arithmetic; a tick's hot path)
+        oe, on, ou = self._origin
+        pe, pn, pu = sp.pos.tolist()
+        ve, vn, vu = sp.vel.tolist()
+        ae, an, au = sp.acc.tolist()
         self.v.set_setpoint(
-            VSetpoint(pos=f.position_to_ned(sp.pos), vel=f.vector_to_ned(sp.vel), acc=f.vector_to_ned(sp.acc))
+            VSetpoint(pos=(pn - on, pe - oe, -(pu - ou)), vel=(vn, ve, -vu), acc=(an, ae, -au))
         )
+
+
+def advance_all(vehicles: dict[int, VehicleModel]) -> Callable[[float], None]:
+    """``advance(t)`` for every vehicle model: SITL vehicle cores in one batch (``VehicleBatch``: one
+    compiled call per tick for the fleet, the floats of each stepped alone), other models one by one."""
+    models = list(vehicles.values())
+    if not models or not all(isinstance(m, SitlVehicleModel) for m in models):
+
+        def each(t: float) -> None:
+            for m in models:
+                m.advance(t)
+
+        return each
+    batch = VehicleBatch([m.v for m in models])
+
+    def batched(t: float) -> None:
+        batch.step([t - m.t if t > m.t else 0.0 for m in models])
+        for m in models:
+            m.t = max(m.t, t)
+
+    return batched
 
 
 def sitl_vehicles(

@@ -1,6 +1,7 @@
-"""PX4's position control (sitl_vehicle/dynamics/px4_mpc.py): one step of each loop, the decoupled tilt,
-the limits and their anti-windup, the estimate (its lead, its heading error), and the held (not
-propagated) setpoint and heading."""
+"""PX4's position control (sitl_vehicle/dynamics/px4_mpc.py, its compiled kernels through the one-vehicle
+holder): one step of each loop, the decoupled tilt, the limits and their anti-windup, the estimate (its
+lead, its heading error and the noise that drives it, px4_estimator.py), and the held (not propagated)
+setpoint and heading."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from sitl_vehicle.autopilot.flight_models import default_vehicle
-from sitl_vehicle.dynamics.px4_estimator import Px4Estimator
+from sitl_vehicle.dynamics import px4_estimator as est
 from sitl_vehicle.dynamics.px4_mpc import Px4McParams, Px4PositionControl, limit_xy_feedforward_first
 from sitl_vehicle.dynamics.vehicle import Setpoint
 
@@ -85,7 +86,7 @@ def test_the_vertical_integrator_stops_at_the_thrust_limit():
 
 
 def test_the_estimate_leads_the_airframe_by_the_gps_delay():
-    p, v = _ctrl().estimator.estimate((1.0, 2.0, -10.0), (7.0, -1.0, 0.5), (2.0, 0.0, 0.0))
+    p, v = _ctrl().estimate((1.0, 2.0, -10.0), (7.0, -1.0, 0.5), (2.0, 0.0, 0.0))
     assert p == pytest.approx((1.0 + 0.77, 2.0 - 0.11, -10.0)) and v == pytest.approx((7.22, -1.0, 0.5))
     veh = default_vehicle("px4")
     veh.physics.set_state(position=(0.0, 0.0, -10.0), velocity=(7.0, 0.0, 0.0))
@@ -112,14 +113,15 @@ def test_px4_holds_a_setpoint_where_the_others_propagate_it():
 
 
 def test_the_heading_error_turns_the_thrust_is_seeded_and_is_taken_out_by_accelerating():
-    est, again, other = Px4Estimator(seed=4), Px4Estimator(seed=4), Px4Estimator(seed=5)
-    assert est.heading_error == again.heading_error != other.heading_error  # each vehicle its own draws
-    est.heading_error = math.radians(10.0)
-    fx, fy = est.as_flown(5.0, 0.0, 0.0, 0.0, 0.01)
+    c, again, other = _ctrl(seed=4), _ctrl(seed=4), _ctrl(seed=5)
+    assert c.heading_error == again.heading_error != other.heading_error  # each vehicle its own draws
+    c.heading_error = math.radians(10.0)
+    fx, fy = c.as_flown(5.0, 0.0, 0.0, 0.0, 0.01)
     assert (fx, fy) == pytest.approx((5.0 * math.cos(math.radians(10.0)), 5.0 * math.sin(math.radians(10.0))))
+    assert c.heading_error != math.radians(10.0)  # and it moved on
 
     def after(accel: float) -> float:  # the same seed: the same noise, decaying differently
-        e = Px4Estimator(seed=4)
+        e = _ctrl(seed=4)
         e.heading_error = math.radians(20.0)
         for _ in range(400):  # 4 s
             e.as_flown(5.0, 0.0, accel, 0.0, 0.01)
@@ -129,9 +131,29 @@ def test_the_heading_error_turns_the_thrust_is_seeded_and_is_taken_out_by_accele
     assert after(2.0) < after(0.0) - 5.0
 
 
+def test_the_heading_noise_is_uniform_and_keeps_the_error_at_its_spread_at_rest():
+    x = est.noise_seed(1)
+    draws = []
+    for _ in range(20000):
+        u, x = est.uniform(x)
+        draws.append(u)
+    d = np.array(draws)
+    assert d.min() >= 0.0 and d.max() < 1.0
+    assert abs(d.mean() - 0.5) < 0.01 and abs(d.var() - 1.0 / 12.0) < 0.003  # uniform on [0, 1)
+    assert np.histogram(d, bins=10, range=(0.0, 1.0))[0].min() > 1800  # no empty or thin tenth
+    # at rest the walk is stationary at HEADING_SIGMA: over many vehicles (seeds), after 2 drift times
+    ends = []
+    for seed in range(1, 121):
+        c = _ctrl(seed=seed)
+        for _ in range(1000):  # 40 s at 25 Hz
+            c.as_flown(0.0, 0.0, 0.0, 0.0, 0.04)
+        ends.append(c.heading_error)
+    assert 0.75 * est.HEADING_SIGMA < float(np.std(ends)) < 1.25 * est.HEADING_SIGMA
+
+
 def test_px4_reports_its_estimated_heading_and_holds_it_when_the_setpoint_leaves_it_out():
     veh = default_vehicle("px4")
-    psi = veh.controller.px4.estimator.heading_error
+    psi = veh.controller.px4.heading_error
     veh.physics.set_state(position=(0.0, 0.0, -10.0), motors=(veh.airframe.hover_command,) * 4)
     assert veh.euler[2] == pytest.approx(-psi)  # the airframe points north, the estimate says -psi
     veh.set_motors_armed(True)
