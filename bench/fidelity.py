@@ -25,6 +25,10 @@ the manoeuvres of :mod:`etc_agent.lab.manoeuvres` on each, every setpoint paced 
    SIH_* parameters: mass, inertia, thrust, drag, home), so real PX4 prints n/a;
 6. the max tilt over each manoeuvre, from ATTITUDE.
 
+With ``--drag-ff`` every acceleration setpoint also carries the drag of the airframe the autopilot
+simulates, as the agent feeds it forward (``FlightClient.feed_drag_forward``: PX4 SIH's SIH_KDV /
+SIH_MASS, read from the vehicle; ArduCopter names none, so its pair flies as without).
+
 Target: every figure within 25 % of the real autopilot's, or within 0.05 m where the real figure (in
 metres) is below 0.2 m.  The table also gives each vehicle's clock ratio (vehicle seconds per wall
 second over the speedup, lowest over its manoeuvres), the load average, and flags a manoeuvre in which
@@ -33,11 +37,12 @@ position (and so a setpoint): a loaded machine's, not the autopilot's, to be rer
 
     .venv/bin/python bench/fidelity.py [--pairs ardupilot px4] [--manoeuvres line step velocity curve wind]
         [--arducopter-bin PATH] [--px4-dir PATH] [--arducopter-speedup 5] [--px4-speedup 2]
-        [--bundled-speedup K] [--px4-controller MODEL] [--save DIR]
+        [--bundled-speedup K] [--px4-controller MODEL] [--drag-ff] [--save DIR]
 
 The real autopilots come from ``--arducopter-bin`` / ``--px4-dir`` (default ``ETC_ARDUCOPTER`` /
-``ETC_PX4``); a pair whose autopilot is missing prints the bundled column alone.  Every process the
-bench starts is ended by its pid.
+``ETC_PX4``); a pair whose autopilot is missing prints the bundled column alone.  ``--save DIR`` writes
+each vehicle's tracks as ``DIR/NAME.json`` and PX4 SIH's own flight logs (ULog) into ``DIR/px4-logs``.
+Every process the bench starts is ended by its pid.
 """
 
 from __future__ import annotations
@@ -144,13 +149,23 @@ TITLES = {
 }
 
 
+@contextlib.contextmanager
+def client(url: str, name: str, drag_ff: bool = False) -> Iterator[FlightClient]:
+    """The flight client on the vehicle at ``url``; with ``drag_ff`` feeding the drag forward (what it
+    feeds is printed)."""
+    with FlightClient(url, name) as f:
+        if drag_ff:
+            print(f"{name}: drag fed forward {f.feed_drag_forward().as_dict()}", file=sys.stderr, flush=True)
+        yield f
+
+
 def fly_calm(
-    url: str, name: str, which: tuple[str, ...], wind_params: dict | None = None
+    url: str, name: str, which: tuple[str, ...], wind_params: dict | None = None, drag_ff: bool = False
 ) -> dict[str, mv.Track]:
     """Take off and fly the calm manoeuvres of ``which``; with ``wind_params`` (ArduCopter SITL) and
     ``wind`` in ``which``, then set them and fly the crosswind line in the same flight."""
     tracks: dict[str, mv.Track] = {}
-    with FlightClient(url, name) as f:
+    with client(url, name, drag_ff) as f:
         f.take_off()
         if "line" in which:
             tracks["line"] = f.fly(mv.line(1.0))
@@ -172,9 +187,9 @@ def _fly_wind(f: FlightClient) -> mv.Track:
     return f.fly(mv.line(-1.0), settle_s=8.0)  # 8 s for the integrators to settle in the wind
 
 
-def fly_windy(url: str, name: str) -> dict[str, mv.Track]:
+def fly_windy(url: str, name: str, drag_ff: bool = False) -> dict[str, mv.Track]:
     """Take off in the wind the vehicle was started with and fly the crosswind line."""
-    with FlightClient(url, name) as f:
+    with client(url, name, drag_ff) as f:
         f.take_off()
         return {"wind": _fly_wind(f)}
 
@@ -203,25 +218,33 @@ def bundled(personality: str, speedup: float, controller: str | None, windy: boo
 
 
 def fly_bundled(
-    personality: str, speedup: float, controller: str | None, which: tuple[str, ...]
+    personality: str, speedup: float, controller: str | None, which: tuple[str, ...], drag_ff: bool = False
 ) -> dict[str, mv.Track]:
     name = f"bundled {personality}"
     calm = tuple(w for w in which if w != "wind")
     tracks: dict[str, mv.Track] = {}
     if calm:
         with bundled(personality, speedup, controller, False) as url:
-            tracks.update(fly_calm(url, name, calm))
+            tracks.update(fly_calm(url, name, calm, drag_ff=drag_ff))
     if "wind" in which:
         with bundled(personality, speedup, controller, True) as url:
-            tracks.update(fly_windy(url, name))
+            tracks.update(fly_windy(url, name, drag_ff))
     return tracks
 
 
-def fly_real(pair: Pair, install: Path, speedup: float, which: tuple[str, ...]) -> dict[str, mv.Track]:
+def fly_real(
+    pair: Pair,
+    install: Path,
+    speedup: float,
+    which: tuple[str, ...],
+    drag_ff: bool = False,
+    logs_to: Path | None = None,
+) -> dict[str, mv.Track]:
+    """The manoeuvres of ``which`` on the real autopilot (its flight logs copied to ``logs_to``)."""
     wind = ARDUCOPTER_WIND if pair.kind == autopilot_sitl.ARDUCOPTER else None
     flown = which if wind is not None else tuple(w for w in which if w != "wind")
-    with autopilot_instance(pair.kind, install, speedup, HOME) as url:
-        return fly_calm(url, pair.real_name, flown, wind)
+    with autopilot_instance(pair.kind, install, speedup, HOME, logs_to=logs_to) as url:
+        return fly_calm(url, pair.real_name, flown, wind, drag_ff)
 
 
 def values(tracks: dict[str, mv.Track], which: tuple[str, ...]) -> list[float]:
@@ -299,6 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--px4-speedup", type=float, default=2.0)
     ap.add_argument("--bundled-speedup", type=float, default=None, help="default: its autopilot's speedup")
     ap.add_argument("--px4-controller", default=None, help="the bundled px4 personality's flight model")
+    ap.add_argument("--drag-ff", action="store_true", help="feed the simulated drag forward, as the agent")
     ap.add_argument("--save", type=Path, default=None, help="write each vehicle's tracks as DIR/NAME.json")
     args = ap.parse_args(argv)
     which = tuple(m for m in MANOEUVRES if m in args.manoeuvres)
@@ -310,19 +334,22 @@ def main(argv: list[str] | None = None) -> int:
         speedup = args.arducopter_speedup if pair.kind == autopilot_sitl.ARDUCOPTER else args.px4_speedup
         k_bundled = args.bundled_speedup or speedup
         controller = args.px4_controller if key == "px4" else None
-        b_tracks = fly_bundled(pair.personality, k_bundled, controller, which)
+        b_tracks = fly_bundled(pair.personality, k_bundled, controller, which, args.drag_ff)
         notes = [clock_note(f"bundled {key}", b_tracks, k_bundled)]
         real_v = None
         r_tracks: dict[str, mv.Track] = {}
         if install is None:
             notes.append(f"{pair.real_name}: no install given (--arducopter-bin / --px4-dir)")
         else:
-            r_tracks = fly_real(pair, install, speedup, which)
+            px4_logs = args.save is not None and pair.kind == autopilot_sitl.PX4
+            logs = args.save / "px4-logs" if px4_logs else None
+            r_tracks = fly_real(pair, install, speedup, which, args.drag_ff, logs)
             real_v = values(r_tracks, which)
             notes.append(clock_note(pair.real_name, r_tracks, speedup))
             if pair.kind == autopilot_sitl.PX4 and "wind" in which:
                 notes.append(f"{pair.real_name}, crosswind: n/a ({PX4_NO_WIND})")
         model = f", flight model `{controller}`" if controller else ", its default flight model"
+        model += ", drag fed forward" if args.drag_ff else ""
         out.append(f"### bundled `--personality {key}`{model} against {pair.real_name}\n")
         out.append(table(pair, which, values(b_tracks, which), real_v))
         out.append("\n" + "; ".join(notes) + "\n")

@@ -1,8 +1,9 @@
-"""GUIDED-mode response over MAVLink, on the bundled SITL vehicle and on real ArduCopter SITL, side by side.
+"""GUIDED / OFFBOARD response over MAVLink, on the bundled SITL vehicle and on real ArduCopter and PX4 SITL.
 
 One pymavlink client per vehicle (:class:`etc_agent.lab.flight.FlightClient`): arm, GUIDED, take off to
-10 m, hover, then stream SET_POSITION_TARGET_LOCAL_NED (position + velocity + acceleration, LOCAL_NED) at
-50 Hz of the vehicle's own clock (one setpoint per LOCAL_POSITION_NED for the reference at its
+10 m (ArduCopter), or stream a hold, OFFBOARD, arm and climb to 10 m (PX4); hover, then stream
+SET_POSITION_TARGET_LOCAL_NED (position + velocity + acceleration, LOCAL_NED) at 50 Hz of the vehicle's
+own clock (one setpoint per LOCAL_POSITION_NED for the reference at its
 ``time_boot_ms``), the manoeuvres of :mod:`etc_agent.lab.manoeuvres`:
 
 1. ``line``: 7 m/s north at 10 m: accelerate at 2 m/s^2, cruise 6 s, brake at 2 m/s^2 to a stop, hold;
@@ -17,17 +18,25 @@ overshoot past the stopping point, the vehicle seconds from the last setpoint of
 run 3's step until half / 90 % of the 2 m gap is closed: the rate at which the position controller makes
 up a position error while the velocity is followed (the coordination moves the commanded position off
 the commanded velocity's integral).  ``bench/fidelity.py`` flies these and more against both autopilots.
+With ``--drag-ff`` each acceleration setpoint also carries the drag of the airframe the autopilot
+simulates, as the agent feeds it forward (``FlightClient.feed_drag_forward``: PX4 SIH's SIH_KDV /
+SIH_MASS; nothing for ArduCopter).
 
-    .venv/bin/python bench/guided_response.py [--targets bundled bundled-ideal arducopter]
-        [--url NAME=URL ...] [--speedup 5] [--arducopter-bin PATH] [--save DIR]
+    .venv/bin/python bench/guided_response.py
+        [--targets bundled bundled-ideal arducopter px4 bundled-px4 bundled-px4-ideal]
+        [--url NAME=URL ...] [--speedup 5] [--arducopter-bin PATH] [--px4-dir PATH] [--drag-ff]
+        [--save DIR]
 
 ``bundled`` starts ``sitl-vehicle --personality ardupilot --speedup K --port 0`` (its default flight
-model, ``--controller arducopter``), ``bundled-ideal`` the same with ``--controller ideal``;
-``arducopter`` starts ArduPilot's own ArduCopter SITL (``--arducopter-bin``, default the
-``ETC_ARDUCOPTER`` environment variable, with ``copter.parm`` beside it) in a temporary folder on a
-free instance (:func:`etc_agent.lab.sitl.autopilot_instance`); ``--url NAME=URL`` flies a vehicle that
-is already running (for instance ``tcp:127.0.0.1:5760``).  Every process the bench starts is ended by
-its pid.  ``--save DIR`` writes each vehicle's tracks as ``DIR/NAME.json``.
+model, ``--controller arducopter``), ``bundled-ideal`` the same with ``--controller ideal``,
+``bundled-px4`` ``sitl-vehicle --personality px4`` (its default flight model, ``--controller px4``),
+``bundled-px4-ideal`` that with ``--controller ideal``; ``arducopter`` starts ArduPilot's own ArduCopter
+SITL (``--arducopter-bin``, default the ``ETC_ARDUCOPTER`` environment variable, with ``copter.parm``
+beside it) and ``px4`` PX4 SITL with its SIH quadrotor (``--px4-dir``, default ``ETC_PX4``), each in a
+temporary folder on a free instance (:func:`etc_agent.lab.sitl.autopilot_instance`); ``--url NAME=URL``
+flies a vehicle that is already running (for instance ``tcp:127.0.0.1:5760``; its kind from its
+HEARTBEAT).  Every process the bench starts is ended by its pid.  ``--save DIR`` writes each vehicle's
+tracks as ``DIR/NAME.json`` (and a real PX4's own flight logs, ULog, into ``DIR/px4-logs``).
 """
 
 from __future__ import annotations
@@ -44,13 +53,19 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from bench.fidelity import bundled  # noqa: E402
+from bench.fidelity import bundled, client  # noqa: E402
 from etc_agent.fleet import autopilot_sitl  # noqa: E402
 from etc_agent.lab import manoeuvres as mv  # noqa: E402
-from etc_agent.lab.flight import FlightClient  # noqa: E402
 from etc_agent.lab.sitl import autopilot_instance  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
+#: The bundled targets: personality and flight model (None: the personality's default).
+BUNDLED = {
+    "bundled": ("ardupilot", "arducopter"),
+    "bundled-ideal": ("ardupilot", "ideal"),
+    "bundled-px4": ("px4", None),
+    "bundled-px4-ideal": ("px4", "ideal"),
+}
 
 
 @dataclass(frozen=True)
@@ -63,9 +78,9 @@ class Figures:
     gap_90_s: float
 
 
-def fly(name: str, url: str) -> dict[str, mv.Track]:
-    """Take off and fly the three runs on the vehicle at ``url``."""
-    with FlightClient(url, name) as f:
+def fly(name: str, url: str, drag_ff: bool = False) -> dict[str, mv.Track]:
+    """Take off and fly the three runs on the vehicle at ``url`` (with ``drag_ff`` the drag fed forward)."""
+    with client(url, name, drag_ff) as f:
         f.take_off()
         return {
             "line": f.fly(mv.line(1.0)),
@@ -110,11 +125,13 @@ def main(argv: list[str] | None = None) -> int:
         "--targets",
         nargs="*",
         default=["bundled", "bundled-ideal", "arducopter"],
-        choices=("bundled", "bundled-ideal", "arducopter"),
+        choices=tuple(BUNDLED) + ("arducopter", "px4"),
     )
     ap.add_argument("--url", action="append", default=[], metavar="NAME=URL", help="a running vehicle")
     ap.add_argument("--speedup", type=float, default=5.0)
     ap.add_argument("--arducopter-bin", type=Path, default=os.environ.get("ETC_ARDUCOPTER"))
+    ap.add_argument("--px4-dir", type=Path, default=os.environ.get("ETC_PX4"))
+    ap.add_argument("--drag-ff", action="store_true", help="feed the simulated drag forward, as the agent")
     ap.add_argument("--save", type=Path, default=None, help="write each trace as DIR/NAME.json")
     args = ap.parse_args(argv)
     results: dict[str, Figures] = {}
@@ -126,21 +143,28 @@ def main(argv: list[str] | None = None) -> int:
             jobs.append(
                 (t, autopilot_instance(autopilot_sitl.ARDUCOPTER, args.arducopter_bin, args.speedup, HOME))
             )
+        elif t == "px4":
+            if args.px4_dir is None:
+                ap.error("the px4 target needs --px4-dir or ETC_PX4")
+            logs = args.save / "px4-logs" if args.save is not None else None
+            real = autopilot_instance(autopilot_sitl.PX4, args.px4_dir, args.speedup, HOME, logs_to=logs)
+            jobs.append((t, real))
         else:
-            controller = "ideal" if t == "bundled-ideal" else "arducopter"
-            jobs.append((t, bundled("ardupilot", args.speedup, controller, windy=False)))
+            personality, controller = BUNDLED[t]
+            jobs.append((t, bundled(personality, args.speedup, controller, windy=False)))
     for spec in args.url:
         name, _, url = spec.partition("=")
         jobs.append((name, contextlib.nullcontext(url)))
     for name, ctx in jobs:
         with ctx as url:
-            tracks = fly(name, url)
+            tracks = fly(name, url, args.drag_ff)
         results[name] = figures(tracks)
         print(f"{name}: {results[name]}", file=sys.stderr, flush=True)
         if args.save is not None:
             args.save.mkdir(parents=True, exist_ok=True)
             (args.save / f"{name}.json").write_text(json.dumps({k: asdict(t) for k, t in tracks.items()}))
-    print(f"speedup {args.speedup:g}, setpoints p+v+a at {mv.SETPOINT_HZ:g} Hz of vehicle time")
+    ff = ", drag fed forward" if args.drag_ff else ""
+    print(f"speedup {args.speedup:g}, setpoints p+v+a at {mv.SETPOINT_HZ:g} Hz of vehicle time{ff}")
     print(table(results))
     return 0
 

@@ -13,12 +13,17 @@ field), the type masks from :mod:`etc_agent.agent.vehicle_link`:
 
 Setpoints are paced by the vehicle's own clock: one per LOCAL_POSITION_NED (asked for at SETPOINT_HZ),
 for the reference at that message's ``time_boot_ms``, relative to where the vehicle was when it started.
+After :meth:`FlightClient.feed_drag_forward` every setpoint that carries an acceleration also carries the
+drag of the airframe the autopilot simulates, as the agent feeds it forward
+(:class:`etc_agent.coordination.setpoint_limits.Drag`, from the parameters the agent reads at connect:
+PX4 SIH's SIH_KDV / SIH_MASS and MPC_ACC_DECOUPLE; ArduCopter names none, so nothing is added there).
 Between manoeuvres the client keeps a hold setpoint flowing (PX4 leaves OFFBOARD without one): where the
 last one ended, at ALTITUDE.  Waiting times are wall seconds.
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import time
@@ -28,7 +33,13 @@ os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
 from etc_agent.agent.flight_modes import AutopilotKind, autopilot_kind  # noqa: E402
-from etc_agent.agent.vehicle_link import TYPE_MASK_POS, TYPE_MASK_POS_VEL_ACC  # noqa: E402
+from etc_agent.agent.vehicle_link import TYPE_MASK_POS, TYPE_MASK_POS_VEL_ACC, param_value  # noqa: E402
+from etc_agent.coordination.setpoint_limits import (  # noqa: E402
+    Drag,
+    drag_from_params,
+    drag_param_names,
+    param_names,
+)
 from etc_agent.lab.manoeuvres import ALTITUDE, SETPOINT_HZ, Command, Manoeuvre, Track, stopped, tilt_deg  # noqa: E402
 
 M = mavutil.mavlink
@@ -79,6 +90,8 @@ class FlightClient:
         self.boot_ms = 0
         self.hold: tuple[float, float, float] | None = None  # streamed on every position while set
         self.acks: dict[int, int] = {}
+        self.params: dict[str, float] = {}  # PARAM_VALUEs seen, decoded
+        self.drag = Drag()  # fed forward into every acceleration setpoint (none until asked for)
         self.statustext = ""
         try:
             self._pump(lambda _msg: self.kind is not None, heartbeat_s, "an autopilot HEARTBEAT")
@@ -118,6 +131,8 @@ class FlightClient:
             self.acks[msg.command] = msg.result
         elif mtype == "STATUSTEXT":
             self.statustext = msg.text
+        elif mtype == "PARAM_VALUE":
+            self.params[msg.param_id.rstrip("\x00")] = param_value(self.kind, msg.param_value, msg.param_type)
 
     def _pump(self, done: Callable[[object], bool], wall_s: float, what: str):
         """Take messages until ``done(msg)``; FlightError naming ``what`` after ``wall_s``."""
@@ -148,7 +163,9 @@ class FlightClient:
         elif c.acc is None:
             mask, pos, vel, acc = TYPE_MASK_POS_VEL, c.pos, c.vel, _ZERO
         else:
-            mask, pos, vel, acc = TYPE_MASK_POS_VEL_ACC, c.pos, c.vel, c.acc
+            mask, pos, vel = TYPE_MASK_POS_VEL_ACC, c.pos, c.vel
+            e, n, u = self.drag.compensate((vel[1], vel[0], -vel[2]), (c.acc[1], c.acc[0], -c.acc[2]))  # ENU
+            acc = (n, e, -u)
         self.m.mav.set_position_target_local_ned_send(
             boot_ms, self.m.target_system, M.MAV_COMP_ID_AUTOPILOT1, M.MAV_FRAME_LOCAL_NED, mask,
             *pos, *vel, *acc, 0.0, 0.0,
@@ -175,6 +192,29 @@ class FlightClient:
             lambda m: m.get_type() == "PARAM_VALUE" and m.param_id.rstrip("\x00") == name, wall_s, f"{name}"
         )
         return float(msg.param_value)
+
+    def read_params(self, names: tuple[str, ...], wall_s: float = 10.0) -> dict[str, float]:
+        """PARAM_REQUEST_READ of each of ``names`` (asked again each wall second while unanswered); the
+        ones answered within ``wall_s``, decoded (PX4's integers from their bytes)."""
+        deadline = time.monotonic() + wall_s
+        while True:
+            missing = [n for n in names if n not in self.params]
+            if not missing or time.monotonic() > deadline:
+                return {n: self.params[n] for n in names if n in self.params}
+            for name in missing:
+                self.m.mav.param_request_read_send(
+                    self.m.target_system, M.MAV_COMP_ID_AUTOPILOT1, name.encode(), -1
+                )
+            with contextlib.suppress(FlightError):  # not all answered within the second: ask again
+                self._pump(lambda _m: all(n in self.params for n in names), 1.0, "parameters")
+
+    def feed_drag_forward(self) -> Drag:
+        """From now on every acceleration setpoint carries the drag the autopilot's parameters name, as
+        the agent's do (module docstring); returns it (``Drag()``: none named)."""
+        assert self.kind is not None
+        names = (*param_names(self.kind.name), *drag_param_names(self.kind.name))
+        self.drag = drag_from_params(self.kind.name, self.read_params(names))
+        return self.drag
 
     def request_streams(self) -> None:
         for msg_id, hz in STREAMS_HZ.items():

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -169,12 +170,18 @@ def wait_for(m: mavutil.mavfile, predicate, msg_type: str, timeout: float):
 
 @contextlib.contextmanager
 def autopilot_instance(
-    kind: str, install: Path, speedup: float, home: tuple[float, float, float], sysid: int = 1
+    kind: str,
+    install: Path,
+    speedup: float,
+    home: tuple[float, float, float],
+    sysid: int = 1,
+    logs_to: Path | None = None,
 ) -> Iterator[str]:
     """One real autopilot SITL instance (``kind`` of :mod:`etc_agent.fleet.autopilot_sitl`: ArduCopter
     from its binary, ``copter.parm`` beside it; PX4 from its folder) on a free instance number, booted at
     ``home``, in a temporary work folder (removed at the end), as ``etc-fleet run --vehicles KIND``
-    starts it; yields its MAVLink URL once it listens; ended by pid at the end."""
+    starts it; yields its MAVLink URL once it listens; ended by pid at the end.  With ``logs_to``, the
+    flight logs it wrote (PX4's ULog files) are copied into that folder once it has stopped."""
     problem = autopilot_sitl.check_install(kind, install)
     if problem:
         raise autopilot_sitl.SitlError(problem)
@@ -192,3 +199,7 @@ def autopilot_instance(
             yield sp.spec.url
         finally:
             autopilot_sitl.stop(sp)
+            if logs_to is not None:
+                logs_to.mkdir(parents=True, exist_ok=True)
+                for log in sorted(Path(work).rglob("*.ulg")):
+                    shutil.copyfile(log, logs_to / log.name)
