@@ -104,7 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=tuple(MODELS),
         default=None,
         help="the bundled vehicles' flight model: arducopter, ArduCopter's GUIDED control (the ardupilot"
-        " default); px4, PX4's gains on PX4 SIH's airframe; ideal, a tight cascade (the px4 default for now)",
+        " default); px4, PX4's position control and estimator on PX4 SIH's airframe (the px4 default); ideal,"
+        " a tight cascade that tracks within centimetres",
     )
     r.add_argument("--regulation", type=float, default=None, metavar="K", help="override regulation_k")
     r.add_argument("--threshold", type=positive, default=None, metavar="C1", help="override threshold c1")

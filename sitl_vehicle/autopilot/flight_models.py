@@ -13,11 +13,12 @@ control that flies it, and what of both the autopilot's parameters set.
   of PX4 SIH's estimator (``px4_estimator.py``: a position leading the airframe by EKF2_GPS_DELAY times
   its speed, a wandering heading error), on PX4 SIH's quadrotor (``airframe.PX4_SIH_QUAD``: 1 kg,
   1 N/(m/s) of linear drag), whose SIH_MASS and SIH_KDV the vehicle reports as PX4 SIH does (so an agent
-  feeds that drag forward as it does on PX4 SIH); the PX4 personality.  Measured against PX4 SIH
-  (``bench/guided_response.py --targets px4 bundled-px4 [--drag-ff]``); not the personality's default:
-  with the drag fed forward its cruise error is a third of PX4 SIH's (whose estimator also biases its
-  vertical velocity at a lean, not modelled) and it stops sooner after the offboard stream ends (PX4
-  SIH coasts, no horizontal control, where the PX4 personality holds).
+  feeds that drag forward as it does on PX4 SIH); the PX4 personality, and its default.  Measured
+  against PX4 SIH (``bench/fidelity.py --pairs px4 [--drag-ff]``): far closer to it than ``ideal`` on
+  every figure, within 25 % of it on the line with nothing fed forward; with the drag fed forward its
+  cruise error is a third of PX4 SIH's (whose estimator also biases its vertical velocity at a lean, not
+  modelled) and it stops sooner after the offboard stream ends (PX4 SIH coasts, no horizontal control,
+  where the PX4 personality holds).
 
 :func:`build_vehicle` makes the vehicle core from a model and a parameter table, :func:`apply_params`
 applies a PARAM_SET to a running one; the process (``sitl_vehicle.process.cli``) and the in-process fleet
@@ -67,7 +68,7 @@ MODELS: dict[str, FlightModel] = {
 
 
 #: Each personality's model when none is named: the faithful one where it is fitted (module doc).
-DEFAULT_MODELS = {"ardupilot": "arducopter", "px4": "ideal"}
+DEFAULT_MODELS = {"ardupilot": "arducopter", "px4": "px4"}
 
 
 def flight_model(name: str | None, personality: str) -> FlightModel:
@@ -95,9 +96,10 @@ def default_vehicle(
     return build_vehicle(model, param_table(model, personality, sysid), wind, rate_hz)
 
 
-def param_table(model: FlightModel, personality: str, sysid: int) -> ParamTable:
-    """The vehicle's parameter table: its personality's, plus what the model adds."""
-    return ParamTable(personality, sysid, model.extra_params())
+def param_table(model: FlightModel, personality: str, sysid: int, speedup: float = 1.0) -> ParamTable:
+    """The vehicle's parameter table: its personality's (for a simulation at ``speedup``), plus what the
+    model adds."""
+    return ParamTable(personality, sysid, model.extra_params(), speedup)
 
 
 def controller_limits(params: ParamTable, base: ControllerLimits | None = None) -> ControllerLimits:

@@ -9,7 +9,8 @@ WPNAV_ACCEL(_Z), ANGLE_MAX and ATC_INPUT_TC, with ArduCopter 4.7's defaults (as 
 ``px4_mc_params`` PX4's multicopter position control's (``sitl_vehicle.dynamics.px4_mpc``): MPC_XY_P,
 MPC_XY_VEL_P/I/D_ACC, MPC_Z_P, MPC_Z_VEL_P/I/D_ACC, MPC_VELD_LP, MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN,
 MPC_ACC_DECOUPLE, MPC_TILTMAX_AIR, MPC_THR_MIN/MAX and the estimator's EKF2_GPS_DELAY (ms), with PX4
-v1.15's defaults (COM_OF_LOSS_T as its SITL sets it at boot, 0.5 s); ``sih_params`` the read-only
+v1.15's defaults (COM_OF_LOSS_T as its SITL sets it at boot: 0.5 s times the simulation speed, so half a
+wall second at any speedup); ``sih_params`` the read-only
 SIH_* airframe figures a PX4 SIH vehicle reports.
 
 Wire encoding of PARAM_VALUE.param_value (a float32 field):
@@ -82,10 +83,16 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
     }
 
 
-def _px4(sysid: int) -> dict[str, Param]:
+#: PX4 SITL's offboard-loss time per unit of simulation speed: its start-up sets COM_OF_LOSS_T to
+#: 0.5 s times the speed factor, half a wall second whatever the speedup.
+PX4_SITL_OF_LOSS_WALL_S = 0.5
+
+
+def _px4(sysid: int, speedup: float) -> dict[str, Param]:
+    of_loss = PX4_SITL_OF_LOSS_WALL_S * speedup
     return {
         "MAV_SYS_ID": Param(sysid, MAV_PARAM_TYPE_INT32, 1, 250),
-        "COM_OF_LOSS_T": Param(0.5, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),  # as PX4 SITL sets it at boot
+        "COM_OF_LOSS_T": Param(of_loss, MAV_PARAM_TYPE_REAL32, 0.0, max(60.0, of_loss)),
         "COM_OBL_RC_ACT": Param(0, MAV_PARAM_TYPE_INT32, 0, 7),
         "COM_DISARM_LAND": Param(2.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
         "COM_DISARM_PRFLT": Param(10.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
@@ -199,11 +206,14 @@ def psc_params(table: ParamTable) -> PscParams:
 
 
 class ParamTable:
-    """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them."""
+    """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them (``speedup``: the
+    simulation's speed against wall time, which PX4 SITL scales its offboard-loss time by)."""
 
-    def __init__(self, personality: str, sysid: int, extra: dict[str, Param] | None = None) -> None:
+    def __init__(
+        self, personality: str, sysid: int, extra: dict[str, Param] | None = None, speedup: float = 1.0
+    ) -> None:
         self.px4 = personality == "px4"
-        self._params = _px4(sysid) if self.px4 else _ardupilot(sysid)
+        self._params = _px4(sysid, speedup) if self.px4 else _ardupilot(sysid)
         self._params.update(extra or {})
         self._names = list(self._params)
         self._limits: Limits | None = None

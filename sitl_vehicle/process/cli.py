@@ -92,8 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=tuple(MODELS),
         default=None,
         help="the flight model: arducopter, ArduCopter's GUIDED control (PSC_*, WPNAV_*; the ardupilot"
-        " default); px4, PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*); ideal, a tight cascade (the px4"
-        " default for now)",
+        " default); px4, PX4's position control and estimator on PX4 SIH's airframe (MPC_*, EKF2_GPS_DELAY,"
+        " SIH_*; the px4 default); ideal, a tight cascade that tracks within centimetres",
     )
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
     p.add_argument(
@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
         udp_bind = args.udp_bind if args.udp_bind is not None else 0 if free else 18570 + args.instance
         personality = Personality(args.personality)
         model = flight_model(args.controller, personality.name)
-        params = param_table(model, personality.name, sysid)
+        params = param_table(model, personality.name, sysid, args.speedup)
         vehicle = build_vehicle(model, params, wind)
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))
         stack = FlightStack(vehicle, autopilot)

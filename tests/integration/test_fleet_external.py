@@ -1,5 +1,6 @@
 """The fleet flying vehicles it did not start (`--vehicles external`): here five bundled SITL vehicles with
-the PX4 personality, started by the test, so the agents go through PX4's OFFBOARD conventions; the run
+the PX4 personality (its default flight model, PX4's position control), started by the test, so the
+agents go through PX4's OFFBOARD conventions and fly a vehicle that tracks as PX4 does; the run
 is watched with ``--view``, so the live view is tested in the process mode too (its recording holds
 what the in-process view test checks)."""
 
@@ -55,7 +56,10 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert code == 0, text[-4000:]
     assert s["failures"] == []
     assert all(a is not None for a in s["arrival_s"])
-    assert s["arrival_spread_s"] < 0.1 and abs(s["mean_arrival_minus_tf_s"]) < 0.15
+    # the PX4 personality flies PX4's position control, which trails its setpoints as PX4 SIH does:
+    # spread 74-121 ms in five runs of this fleet at load 6 (PX4 SIH's own fleets: 54-109 ms,
+    # docs/results.md), mean arrival -12 to -106 ms
+    assert s["arrival_spread_s"] < 0.15 and abs(s["mean_arrival_minus_tf_s"]) < 0.15
     info = json.loads((out / "run.json").read_text())
     assert [v["mavlink"] for v in info["vehicles"]] == px4_vehicles
     assert not any(name.startswith("vehicle_") for name in info["pids"]), "the fleet started vehicles itself"

@@ -21,7 +21,7 @@ from sitl_vehicle.dynamics.vehicle import Setpoint
 
 def test_each_model_names_the_personality_it_needs():
     assert flight_model("ideal", "px4").name == "ideal" and flight_model("ideal", "ardupilot")
-    assert flight_model(None, "ardupilot").name == "arducopter" and flight_model(None, "px4").name == "ideal"
+    assert flight_model(None, "ardupilot").name == "arducopter" and flight_model(None, "px4").name == "px4"
     with pytest.raises(ValueError, match="needs the ardupilot personality"):
         flight_model("arducopter", "px4")
     with pytest.raises(ValueError, match="needs the px4 personality"):
@@ -29,6 +29,12 @@ def test_each_model_names_the_personality_it_needs():
     with pytest.raises(ValueError, match="expected one of ideal, arducopter, px4"):
         flight_model("betaflight", "px4")
     assert set(MODELS) == {"ideal", "arducopter", "px4"}
+
+
+def test_the_px4_personality_loses_offboard_after_half_a_wall_second_at_any_speedup():
+    model = flight_model(None, "px4")
+    assert param_table(model, "px4", 1).get("COM_OF_LOSS_T") == 0.5  # PX4 SITL's, at speedup 1
+    assert param_table(model, "px4", 1, 4.0).get("COM_OF_LOSS_T") == 2.0  # 0.5 s x the speed factor
 
 
 def test_the_px4_model_reports_its_airframe_read_only_and_flies_px4_position_control():
