@@ -57,8 +57,8 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert s["failures"] == []
     assert all(a is not None for a in s["arrival_s"])
     # the PX4 personality flies PX4's position control, which trails its setpoints as PX4 SIH does:
-    # spread 74-121 ms in five runs of this fleet at load 6 (PX4 SIH's own fleets: 54-109 ms,
-    # docs/results.md), mean arrival -12 to -106 ms
+    # spread 74-121 ms, mean arrival -12 to -122 ms over six runs of this fleet at speedup 4, load 6-8
+    # (PX4 SIH's own fleets: 54-109 ms, docs/results.md)
     assert s["arrival_spread_s"] < 0.15 and abs(s["mean_arrival_minus_tf_s"]) < 0.15
     info = json.loads((out / "run.json").read_text())
     assert [v["mavlink"] for v in info["vehicles"]] == px4_vehicles
