@@ -12,6 +12,7 @@ import sys
 import pytest
 
 from etc_agent.fleet.child import start_child, stop_children
+from etc_agent.fleet.recording import write_recording
 from etc_agent.lab.faults import SPEEDUP, fly
 from network.scenario import load_scenario
 from tests.integration.fleet_checks import recording_problems
@@ -57,7 +58,7 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert s["failures"] == []
     assert all(a is not None for a in s["arrival_s"])
     # the PX4 personality flies PX4's position control, which trails its setpoints as PX4 SIH does:
-    # spread 74-121 ms, mean arrival -12 to -122 ms over six runs of this fleet at speedup 4, load 6-8
+    # spread 74-121 ms, mean arrival -12 to -123 ms over seven runs of this fleet at speedup 4, load 1-8
     # (PX4 SIH's own fleets: 54-109 ms, docs/results.md)
     assert s["arrival_spread_s"] < 0.15 and abs(s["mean_arrival_minus_tf_s"]) < 0.15
     info = json.loads((out / "run.json").read_text())
@@ -67,4 +68,5 @@ def test_the_fleet_flies_external_px4_vehicles(px4_vehicles, tmp_path):
     assert "connected to px4" in connected
     served = info["view"]
     assert served["url"].startswith("http://127.0.0.1:"), served
+    write_recording(out)  # the harness flies with --no-figures: the run's recording built from its logs
     assert recording_problems(out, tuple(range(1, 6))) == []
