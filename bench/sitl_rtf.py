@@ -1,14 +1,16 @@
 """Real-time factor of one SITL quadrotor's physics + flight controller in one process: prints figures.
 
 Real-time factor = simulated seconds / wall seconds (best of ``--repeat`` runs, so other load on a shared
-machine counts as little as possible).  At ``--rate-hz`` (400 Hz default): physics alone, motors at the
-hover command; then for each flight model (``sitl_vehicle.autopilot.flight_models``, default all three)
-``Vehicle.step`` (physics + its position control) hovering on a position setpoint, and flying a 7 m/s
-circle fed by position+velocity+acceleration setpoints at 50 Hz, with turbulence and a steady wind (the
-wind model's cost included).
+machine counts as little as possible); with ``--cpu``, / seconds of the measuring process's CPU time
+instead (what one core gives it: less sensitive to a loaded machine than wall time, though not immune).
+At ``--rate-hz`` (400 Hz default): physics alone, motors at the hover command; then for each flight
+model (``sitl_vehicle.autopilot.flight_models``, default all three) ``Vehicle.step`` (physics + its
+position control) hovering on a position setpoint, and flying a 7 m/s circle fed by
+position+velocity+acceleration setpoints at 50 Hz, with turbulence and a steady wind (the wind model's
+cost included).
 
     .venv/bin/python bench/sitl_rtf.py [--seconds 20] [--rate-hz 400] [--repeat 3] [--models ...]
-                                       [--baseline REF]
+                                       [--baseline REF] [--cpu]
 
 ``--baseline REF`` (e.g. ``main``): the same figures of git revision REF, measured in turns with the
 working tree in fresh processes (``bench/baseline.py``), side by side with the ratio.
@@ -30,9 +32,14 @@ from sitl_vehicle.dynamics.physics import QuadPhysics
 from sitl_vehicle.dynamics.vehicle import Setpoint
 from sitl_vehicle.dynamics.wind import WindModel
 
-#: Every figure of ``main`` for ``SECONDS``, ``RATE``, ``REPEAT``, ``MODELS``, as JSON.
+#: Every figure of ``main`` for ``SECONDS``, ``RATE``, ``REPEAT``, ``MODELS``, as JSON; with ``CPU`` the
+#: snippet's fresh process makes ``time.perf_counter`` its CPU clock first, so that any tree's
+#: ``best_rtf`` (the baseline's too) times CPU seconds.
 FIGURES_CODE = """
 import json
+import time
+if CPU:
+    time.perf_counter = time.process_time
 from bench.sitl_rtf import best_rtf, circle, hover, physics_only
 out = {"physics only": best_rtf(lambda: physics_only(SECONDS, RATE), REPEAT)}
 for m in MODELS:
@@ -100,13 +107,19 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--models", nargs="+", choices=tuple(MODELS), default=list(MODELS))
     ap.add_argument("--baseline", metavar="REF", help="git revision to measure too (e.g. main)")
+    ap.add_argument("--cpu", action="store_true", help="time by the process's CPU time, not wall time")
     args = ap.parse_args()
-    print(f"real-time factor at {args.rate_hz:g} Hz, {args.seconds:g} s simulated, best of {args.repeat}")
+    per = "CPU" if args.cpu else "wall"
+    print(
+        f"real-time factor ({per} time) at {args.rate_hz:g} Hz, {args.seconds:g} s simulated,"
+        f" best of {args.repeat}"
+    )
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from bench.baseline import Trees, side_by_side
 
-    values = (args.seconds, args.rate_hz, args.repeat, args.models)
-    code = "SECONDS, RATE, REPEAT, MODELS = {!r}, {!r}, {!r}, {!r}\n".format(*values) + FIGURES_CODE
+    values = (args.seconds, args.rate_hz, args.repeat, args.models, args.cpu)
+    code = "SECONDS, RATE, REPEAT, MODELS, CPU = {!r}, {!r}, {!r}, {!r}, {!r}\n".format(*values)
+    code += FIGURES_CODE
     with Trees(args.baseline) as trees:
         before, after = trees.measure(code, key=lambda d: d["physics only"], rounds=2 if args.baseline else 1)
     print(f"  {'':34s} {'before (' + (args.baseline or '-') + ')':>16s} {'now':>8s} {'ratio':>6s}")

@@ -38,6 +38,8 @@ KERNEL_MODULES = (
     "sitl_vehicle/dynamics/physics.py",
     "sitl_vehicle/dynamics/wind.py",
     "sitl_vehicle/dynamics/guided_psc.py",
+    "sitl_vehicle/dynamics/px4_estimator.py",
+    "sitl_vehicle/dynamics/px4_mpc.py",
     "sitl_vehicle/dynamics/controller.py",
     "sitl_vehicle/dynamics/vehicle.py",
 )

@@ -7,8 +7,12 @@ position controller's (``sitl_vehicle.dynamics.guided_psc``): PSC_POSXY_P, PSC_V
 PSC_POSZ_P, PSC_VELZ_P/I/IMAX, PSC_ACCZ_P/I/IMAX/FLTE, PSC_JERK_XY/Z, WPNAV_SPEED(_UP/_DN),
 WPNAV_ACCEL(_Z), ANGLE_MAX, ATC_INPUT_TC and ATC_SLEW_YAW, with ArduCopter 4.7's defaults (as its SITL
 reports them);
-``px4_gains`` the cascade's under PX4's names (MPC_XY_P, MPC_XY_VEL_*_ACC, MPC_Z_P, MPC_Z_VEL_*_ACC), with
-PX4 v1.15's defaults; ``sih_params`` the read-only SIH_* airframe figures a PX4 SIH vehicle reports.
+``px4_mc_params`` PX4's multicopter position control's (``sitl_vehicle.dynamics.px4_mpc``): MPC_XY_P,
+MPC_XY_VEL_P/I/D_ACC, MPC_Z_P, MPC_Z_VEL_P/I/D_ACC, MPC_VELD_LP, MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN,
+MPC_ACC_DECOUPLE, MPC_TILTMAX_AIR, MPC_THR_MIN/MAX and the estimator's EKF2_GPS_DELAY (ms), with PX4
+v1.15's defaults (COM_OF_LOSS_T as its SITL sets it at boot: 0.5 s times the simulation speed, so half a
+wall second at any speedup); ``sih_params`` the read-only
+SIH_* airframe figures a PX4 SIH vehicle reports.
 
 Wire encoding of PARAM_VALUE.param_value (a float32 field):
 * ArduPilot casts every value to float ("C cast"), whatever its declared type;
@@ -18,14 +22,13 @@ Wire encoding of PARAM_VALUE.param_value (a float32 field):
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import struct
 from dataclasses import dataclass
 
-from sitl_vehicle.dynamics.airframe import STANDARD_GRAVITY, Airframe
-from sitl_vehicle.dynamics.controller import ControllerGains
+from sitl_vehicle.dynamics.airframe import Airframe
 from sitl_vehicle.dynamics.guided_psc import PscParams
+from sitl_vehicle.dynamics.px4_mpc import Px4McParams
 
 MAV_PARAM_TYPE_INT8 = 2
 MAV_PARAM_TYPE_INT16 = 4
@@ -82,10 +85,16 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
     }
 
 
-def _px4(sysid: int) -> dict[str, Param]:
+#: PX4 SITL's offboard-loss time per unit of simulation speed: its start-up sets COM_OF_LOSS_T to
+#: 0.5 s times the speed factor, half a wall second whatever the speedup.
+PX4_SITL_OF_LOSS_WALL_S = 0.5
+
+
+def _px4(sysid: int, speedup: float) -> dict[str, Param]:
+    of_loss = PX4_SITL_OF_LOSS_WALL_S * speedup
     return {
         "MAV_SYS_ID": Param(sysid, MAV_PARAM_TYPE_INT32, 1, 250),
-        "COM_OF_LOSS_T": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "COM_OF_LOSS_T": Param(of_loss, MAV_PARAM_TYPE_REAL32, 0.0, max(60.0, of_loss)),
         "COM_OBL_RC_ACT": Param(0, MAV_PARAM_TYPE_INT32, 0, 7),
         "COM_DISARM_LAND": Param(2.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
         "COM_DISARM_PRFLT": Param(10.0, MAV_PARAM_TYPE_REAL32, -1.0, 20.0),
@@ -103,9 +112,16 @@ def _px4(sysid: int) -> dict[str, Param]:
         "MPC_XY_P": Param(0.95, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
         "MPC_XY_VEL_P_ACC": Param(1.8, MAV_PARAM_TYPE_REAL32, 1.2, 5.0),
         "MPC_XY_VEL_I_ACC": Param(0.4, MAV_PARAM_TYPE_REAL32, 0.0, 60.0),
+        "MPC_XY_VEL_D_ACC": Param(0.2, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
         "MPC_Z_P": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.1, 1.5),
         "MPC_Z_VEL_P_ACC": Param(4.0, MAV_PARAM_TYPE_REAL32, 2.0, 15.0),
         "MPC_Z_VEL_I_ACC": Param(2.0, MAV_PARAM_TYPE_REAL32, 0.2, 3.0),
+        "MPC_Z_VEL_D_ACC": Param(0.0, MAV_PARAM_TYPE_REAL32, 0.0, 2.0),
+        "MPC_VELD_LP": Param(5.0, MAV_PARAM_TYPE_REAL32, 0.0, 10.0),
+        "MPC_ACC_DECOUPLE": Param(1, MAV_PARAM_TYPE_INT32, 0, 1),
+        "MPC_THR_MIN": Param(0.12, MAV_PARAM_TYPE_REAL32, 0.05, 1.0),
+        "MPC_THR_MAX": Param(1.0, MAV_PARAM_TYPE_REAL32, 0.0, 1.0),
+        "EKF2_GPS_DELAY": Param(110.0, MAV_PARAM_TYPE_REAL32, 0.0, 300.0),
     }
 
 
@@ -133,22 +149,29 @@ class Limits:
     offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
 
 
-def px4_gains(table: ParamTable, base: ControllerGains | None = None) -> ControllerGains:
-    """The cascade's gains from PX4's multicopter position-control parameters (MPC_XY_P, MPC_XY_VEL_P_ACC,
-    MPC_XY_VEL_I_ACC, MPC_Z_P, MPC_Z_VEL_P_ACC, MPC_Z_VEL_I_ACC; PX4's velocity D terms are not
-    modelled), with no drag model (PX4 has none: its velocity integrator holds the speed against drag,
-    so its bound is the tilt limit's acceleration, MPC_TILTMAX_AIR)."""
+def px4_mc_params(table: ParamTable) -> Px4McParams:
+    """PX4's multicopter position-control parameters in SI units (MPC_TILTMAX_AIR degrees -> rad,
+    EKF2_GPS_DELAY ms -> s)."""
     g = table.get
-    return dataclasses.replace(
-        base or ControllerGains(),
-        pos_p_xy=g("MPC_XY_P"),
-        vel_p_xy=g("MPC_XY_VEL_P_ACC"),
-        vel_i_xy=g("MPC_XY_VEL_I_ACC"),
-        pos_p_z=g("MPC_Z_P"),
-        vel_p_z=g("MPC_Z_VEL_P_ACC"),
-        vel_i_z=g("MPC_Z_VEL_I_ACC"),
-        vel_i_limit=STANDARD_GRAVITY * math.tan(math.radians(g("MPC_TILTMAX_AIR"))),
-        drag_ff=0.0,
+    return Px4McParams(
+        xy_p=g("MPC_XY_P"),
+        xy_vel_p=g("MPC_XY_VEL_P_ACC"),
+        xy_vel_i=g("MPC_XY_VEL_I_ACC"),
+        xy_vel_d=g("MPC_XY_VEL_D_ACC"),
+        z_p=g("MPC_Z_P"),
+        z_vel_p=g("MPC_Z_VEL_P_ACC"),
+        z_vel_i=g("MPC_Z_VEL_I_ACC"),
+        z_vel_d=g("MPC_Z_VEL_D_ACC"),
+        vel_deriv_hz=g("MPC_VELD_LP"),
+        xy_vel_max=g("MPC_XY_VEL_MAX"),
+        z_vel_max_up=g("MPC_Z_VEL_MAX_UP"),
+        z_vel_max_down=g("MPC_Z_VEL_MAX_DN"),
+        acc_decouple=g("MPC_ACC_DECOUPLE") == 1,
+        tilt_max=math.radians(g("MPC_TILTMAX_AIR")),
+        thr_min=g("MPC_THR_MIN"),
+        thr_max=g("MPC_THR_MAX"),
+        gps_delay=g("EKF2_GPS_DELAY") / 1000.0,
+        seed=int(g("MAV_SYS_ID")),
     )
 
 
@@ -186,11 +209,14 @@ def psc_params(table: ParamTable) -> PscParams:
 
 
 class ParamTable:
-    """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them."""
+    """The parameters of one vehicle, in the order PARAM_REQUEST_LIST sends them (``speedup``: the
+    simulation's speed against wall time, which PX4 SITL scales its offboard-loss time by)."""
 
-    def __init__(self, personality: str, sysid: int, extra: dict[str, Param] | None = None) -> None:
+    def __init__(
+        self, personality: str, sysid: int, extra: dict[str, Param] | None = None, speedup: float = 1.0
+    ) -> None:
         self.px4 = personality == "px4"
-        self._params = _px4(sysid) if self.px4 else _ardupilot(sysid)
+        self._params = _px4(sysid, speedup) if self.px4 else _ardupilot(sysid)
         self._params.update(extra or {})
         self._names = list(self._params)
         self._limits: Limits | None = None

@@ -29,6 +29,7 @@ from sitl_vehicle.dynamics.controller import (
     ControllerLimits,
     FlightController,
     controller_update,
+    wrap_pi,
 )
 from sitl_vehicle.dynamics.guided_psc import PSC_CONSTANTS, PSC_SIZE, GuidedPositionControl, PscParams
 from sitl_vehicle.dynamics.physics import (
@@ -37,6 +38,15 @@ from sitl_vehicle.dynamics.physics import (
     QuadPhysics,
     body_step,
     euler_from_quaternion,
+)
+from sitl_vehicle.dynamics.px4_estimator import estimate
+from sitl_vehicle.dynamics.px4_mpc import (
+    K_GPS_DELAY,
+    P_HEADING,
+    PX4_CONSTANTS,
+    PX4_SIZE,
+    Px4McParams,
+    Px4PositionControl,
 )
 from sitl_vehicle.dynamics.wind import WindModel, wind_sample
 
@@ -55,6 +65,7 @@ class Setpoint:
     as zero), ``yaw(s) = yaw + yaw_rate s``.  So a stream at 50 Hz gives a smooth reference, and a setpoint
     with velocity that is left in place keeps moving: a setpoint timeout must replace it (e.g. ``hold()``).
     With ``pos`` None, ``vel`` (zero if also None) is tracked directly; ``acc`` is a feed-forward.
+    PX4's position control (``px4_mpc.py``) holds it as it came instead, as PX4 does.
     """
 
     pos: np.ndarray | None = None  # (3,) m
@@ -91,7 +102,7 @@ class Vehicle:
 
     Position control: the PX4-like cascade of ``controller.py`` by default; with ``psc`` ArduCopter's
     GUIDED position control (``guided_psc.py``) with those parameters instead (``sitl-vehicle
-    --controller arducopter``)."""
+    --controller arducopter``), with ``px4`` PX4's (``px4_mpc.py``, ``--controller px4``)."""
 
     def __init__(
         self,
@@ -101,6 +112,7 @@ class Vehicle:
         gains: ControllerGains | None = None,
         limits: ControllerLimits | None = None,
         psc: PscParams | None = None,
+        px4: Px4McParams | None = None,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise ValueError(f"rate_hz must be > 0, got {rate_hz!r}")
@@ -108,8 +120,16 @@ class Vehicle:
         self.wind = wind if wind is not None and not wind.calm else None
         self.rate_hz = float(rate_hz)
         self.physics = QuadPhysics(self.airframe)
-        position_control = None if psc is None else GuidedPositionControl(psc, self.airframe.gravity)
-        self.controller = FlightController(self.airframe, gains, limits, psc=position_control)
+        af = self.airframe
+        position_control = None if psc is None else GuidedPositionControl(psc, af.gravity)
+        full_thrust = 4.0 * af.max_thrust_per_motor
+        px4_control = None if px4 is None else Px4PositionControl(px4, full_thrust, af.gravity)
+        # PX4's position controller runs at its estimator's rate, 125 Hz on SIH (vehicle_local_position
+        # every 8 ms): every third step at 400 Hz.
+        divider = 2 if px4 is None else max(1, round(self.rate_hz / 125.0))
+        self.controller = FlightController(
+            af, gains, limits, outer_divider=divider, psc=position_control, px4=px4_control
+        )
         #: Added to ``time`` to get the wind model's (mission) time.
         self.wind_time_offset = 0.0
         self.motors_armed = False
@@ -150,8 +170,8 @@ class Vehicle:
         phys, ctrl, wind = self.physics, self.controller, self.wind or _CALM
         vehicle_ticks(
             phys.state, phys.constants, ctrl.state, ctrl.constants, ctrl._psc_state, ctrl._psc_constants,
-            wind.steady, wind.gust_table, wind.table, wind.intensity, self.wind is not None, first, end, h,
-            self.wind_time_offset, self.follows, self.idle,
+            ctrl._px4_state, ctrl._px4_constants, wind.steady, wind.gust_table, wind.table, wind.intensity,
+            self.wind is not None, first, end, h, self.wind_time_offset, self.follows, self.idle,
         )  # fmt: skip
 
     def set_motors_armed(self, armed: bool) -> None:
@@ -166,8 +186,9 @@ class Vehicle:
         yaw, yaw_rate = _scalar("yaw", sp.yaw), _scalar("yaw_rate", sp.yaw_rate)
         if self.controller.psc is not None:  # no heading given: ArduCopter's GUIDED faces the velocity
             self.controller.psc.yaw_free = yaw is None and yaw_rate is None
-        if yaw is None:
-            yaw = self.euler[2]
+        if yaw is None:  # hold the heading: PX4's position control keeps its heading target
+            held = self.controller.px4 is not None and self.setpoint is not None
+            yaw = self.controller.t_yaw if held else self.euler[2]
         self.controller.set_target(pos, vel, acc, yaw, yaw_rate)
         self.setpoint = sp
 
@@ -188,12 +209,25 @@ class Vehicle:
         """On the ground and held still by it."""
         return self.physics.landed
 
+    def _estimate(self) -> tuple[float, float, float, float, float, float]:
+        """PX4's estimated position and velocity (``px4_estimator.estimate``)."""
+        b = self.physics.state
+        d = float(self.controller._px4_constants[K_GPS_DELAY])
+        return estimate(d, *b[bk.PX : bk.AY + 1].tolist())
+
     @property
     def position_ned(self) -> np.ndarray:
+        """The position the autopilot reports and controls: the airframe's, or PX4's estimate of it
+        (``px4_estimator.py``)."""
+        if self.controller.px4 is not None:
+            return np.array(self._estimate()[:3])
         return self.physics.state[bk.PX : bk.PZ + 1].copy()
 
     @property
     def velocity_ned(self) -> np.ndarray:
+        """The velocity the autopilot reports and controls (see :attr:`position_ned`)."""
+        if self.controller.px4 is not None:
+            return np.array(self._estimate()[3:])
         return self.physics.state[bk.VX : bk.VZ + 1].copy()
 
     @property
@@ -206,8 +240,12 @@ class Vehicle:
 
     @property
     def euler(self) -> tuple[float, float, float]:
-        """(roll, pitch, yaw) rad."""
-        return euler_from_quaternion(*self.physics.state[bk.QW : bk.QZ + 1].tolist())
+        """(roll, pitch, yaw) rad, as the autopilot reports them (PX4's heading is its estimate's,
+        ``px4_estimator.py``)."""
+        roll, pitch, yaw = euler_from_quaternion(*self.physics.state[bk.QW : bk.QZ + 1].tolist())
+        if self.controller.px4 is not None:
+            yaw = wrap_pi(yaw - float(self.controller._px4_state[P_HEADING]))
+        return roll, pitch, yaw
 
     @property
     def angular_velocity(self) -> np.ndarray:
@@ -239,8 +277,8 @@ _CALM = WindModel()
 @kernel
 def vehicle_ticks(
     b: np.ndarray, bk_: np.ndarray, c: np.ndarray, ck: np.ndarray, ps: np.ndarray, pk: np.ndarray,
-    steady: np.ndarray, gusts: np.ndarray, table: np.ndarray, intensity: float, windy: bool, first: int,
-    end: int, h: float, offset: float, follow: bool, idle: float,
+    xs: np.ndarray, xk: np.ndarray, steady: np.ndarray, gusts: np.ndarray, table: np.ndarray,
+    intensity: float, windy: bool, first: int, end: int, h: float, offset: float, follow: bool, idle: float,
 ) -> None:  # fmt: skip
     """Sub-steps ``first .. end - 1`` of one vehicle: the wind at ``tick h + offset`` and the vehicle's
     altitude, the controller's motor commands (``follow``; else ``idle``), the physics."""
@@ -250,22 +288,22 @@ def vehicle_ticks(
         if windy:
             wn, we, wd = wind_sample(steady, gusts, table, intensity, tick * h + offset, -b[bk.PZ])
         if follow:
-            c1, c2, c3, c4 = controller_update(c, ck, ps, pk, b, h)
+            c1, c2, c3, c4 = controller_update(c, ck, ps, pk, xs, xk, b, h)
         body_step(b, bk_, c1, c2, c3, c4, wn, we, wd, h)
 
 
 @kernel
 def batch_ticks(
     b: np.ndarray, bk_: np.ndarray, c: np.ndarray, ck: np.ndarray, ps: np.ndarray, pk: np.ndarray,
-    steady: np.ndarray, gusts: np.ndarray, n_gusts: np.ndarray, table: np.ndarray, table_at: np.ndarray,
-    intensity: np.ndarray, windy: np.ndarray, first: np.ndarray, end: np.ndarray, h: np.ndarray,
-    offset: np.ndarray, follow: np.ndarray, idle: np.ndarray,
+    xs: np.ndarray, xk: np.ndarray, steady: np.ndarray, gusts: np.ndarray, n_gusts: np.ndarray,
+    table: np.ndarray, table_at: np.ndarray, intensity: np.ndarray, windy: np.ndarray, first: np.ndarray,
+    end: np.ndarray, h: np.ndarray, offset: np.ndarray, follow: np.ndarray, idle: np.ndarray,
 ) -> None:  # fmt: skip
     """:func:`vehicle_ticks` for every row ``i`` (vehicle ``i``'s turbulence table is rows
     ``table_at[i] .. table_at[i + 1] - 1`` of ``table``)."""
     for i in range(b.shape[0]):
         vehicle_ticks(
-            b[i], bk_[i], c[i], ck[i], ps[i], pk[i], steady[i], gusts[i, : n_gusts[i]],
+            b[i], bk_[i], c[i], ck[i], ps[i], pk[i], xs[i], xk[i], steady[i], gusts[i, : n_gusts[i]],
             table[table_at[i] : table_at[i + 1]], intensity[i], windy[i], first[i], end[i], h[i], offset[i],
             follow[i], idle[i],
         )  # fmt: skip
@@ -285,6 +323,8 @@ class VehicleBatch:
         self.ctrl_k = np.zeros((n, CONTROLLER_CONSTANTS))
         self.psc = np.zeros((n, PSC_SIZE))
         self.psc_k = np.zeros((n, PSC_CONSTANTS))
+        self.px4 = np.zeros((n, PX4_SIZE))
+        self.px4_k = np.zeros((n, PX4_CONSTANTS))
         for i, v in enumerate(self.vehicles):
             v.physics.rehome(self.body[i], self.body_k[i])
             v.controller.rehome(self.ctrl[i], self.ctrl_k[i])
@@ -293,6 +333,11 @@ class VehicleBatch:
             else:
                 self.psc[i], self.psc_k[i] = v.controller._psc_state, v.controller._psc_constants
             v.controller._psc_state, v.controller._psc_constants = self.psc[i], self.psc_k[i]
+            if v.controller.px4 is not None:
+                v.controller.px4.rehome(self.px4[i], self.px4_k[i])
+            else:
+                self.px4[i], self.px4_k[i] = v.controller._px4_state, v.controller._px4_constants
+            v.controller._px4_state, v.controller._px4_constants = self.px4[i], self.px4_k[i]
         winds = [v.wind or _CALM for v in self.vehicles]
         self.windy = np.array([v.wind is not None for v in self.vehicles])
         self.steady = np.array([w.steady for w in winds]).reshape(n, 3)
@@ -331,6 +376,7 @@ class VehicleBatch:
             offset[i], follow[i], idle[i] = v.wind_time_offset, v.follows, v.idle
         table, table_at = self._wind_table()
         batch_ticks(
-            self.body, self.body_k, self.ctrl, self.ctrl_k, self.psc, self.psc_k, self.steady, self.gusts,
-            self.n_gusts, table, table_at, self.intensity, self.windy, first, end, h, offset, follow, idle,
+            self.body, self.body_k, self.ctrl, self.ctrl_k, self.psc, self.psc_k, self.px4, self.px4_k,
+            self.steady, self.gusts, self.n_gusts, table, table_at, self.intensity, self.windy, first, end, h,
+            offset, follow, idle,
         )  # fmt: skip
