@@ -99,13 +99,20 @@ def fly_with_crashes(
     scenario: Path, out: Path, t_agent: float = 6.0, t_gate: float = 12.0
 ) -> tuple[dict, int, str, float, float]:
     """``scenario`` (the paper's mission) at speedup 2 with supervision and a 0.5 s refresh: agent 3 is
-    killed at mission ``t_agent``, the gate at ``t_gate`` (SIGKILL, no chance to clean up).  Returns
-    (summary, exit code, launcher output, the kill times).  Speedup 2, not :data:`SPEEDUP`: a restarted
-    agent takes a few wall seconds to start and connect, and the mission must leave it time to rejoin."""
+    killed at mission ``t_agent``, the gate at ``t_gate`` or, if later, once agent 3 has rejoined (a
+    restarted agent that is still joining the router when the router dies fails again) (SIGKILL, no
+    chance to clean up).  Returns (summary, exit code, launcher output, the kill times).  Speedup 2, not
+    :data:`SPEEDUP`: a restarted agent takes a few wall seconds to start and connect, and the mission must
+    leave it time to rejoin."""
     extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
     with launcher(out, scenario, *extra, speedup=2.0) as proc:
         ta = wait_mission_t(out, t_agent)
         os.kill(pids(out)["agent_3"], signal.SIGKILL)
+        deadline = time.monotonic() + 60.0
+        while '"msg":"rejoined"' not in (out / "agent_3.jsonl").read_text(errors="replace"):
+            if time.monotonic() > deadline:
+                raise AssertionError("agent 3 never rejoined")
+            time.sleep(0.05)
         tg = wait_mission_t(out, t_gate)
         os.kill(pids(out)["gate"], signal.SIGKILL)
         text, _ = proc.communicate(timeout=150)

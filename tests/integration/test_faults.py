@@ -91,7 +91,7 @@ def test_a_vehicle_cut_off_for_three_seconds_recoordinates_when_it_is_back():
 @pytest.fixture(scope="module")
 def crash_run(tmp_path_factory):
     """Paper mission at speedup 2 with supervision and a 0.5 s refresh: agent 3 is killed at t = 6 s,
-    the gate at t = 12 s (SIGKILL, no chance to clean up)."""
+    the gate at t = 12 s or once agent 3 has rejoined (SIGKILL, no chance to clean up)."""
     out = tmp_path_factory.mktemp("crash") / "run"
     summary, code, text, t_agent, t_gate = fly_with_crashes(PAPER, out)
     return out, summary, code, text, t_agent, t_gate
