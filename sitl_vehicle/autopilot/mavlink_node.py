@@ -54,6 +54,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from network.geo import enu_to_ned as _enu_to_ned
 from network.geo import geodetic_to_enu
 from network.mavlink_signing import SignatureVerdict, harden_mavlink_signing, signing_timestamp
+from sitl_vehicle.autopilot import framing
 from sitl_vehicle.autopilot.params import ParamTable
 from sitl_vehicle.autopilot.state_machine import MASK_POS, FlightStack, TargetOutcome
 from sitl_vehicle.autopilot.telemetry import (
@@ -144,6 +145,7 @@ class MavlinkNode:
         self.telemetry = Telemetry(self.mav, stack, home, uid=0x5E11_0000 + sysid)
         self.counters: dict[str, int] = {}
         self.received: list[bytes] = []  # raw incoming messages since the last drain (for the tlog)
+        self.record_input = True  # keep them in ``received`` (the shell turns it off without a tlog)
         self._next_heartbeat = 0.0
         self._home_sent = False
         self.on_param_set: Callable[[str], None] | None = None  # called after a parameter changed
@@ -214,7 +216,7 @@ class MavlinkNode:
 
     def _send(self, link: Link, msg: mavlink.MAVLink_message | None) -> None:
         if msg is not None:
-            link.mav.send(msg)
+            framing.send(link.mav, msg)
             self.count("tx")
 
     def broadcast(self, msg: mavlink.MAVLink_message | None) -> None:
@@ -251,7 +253,8 @@ class MavlinkNode:
             self.count("unknown_msgs")
             return
         self.count("rx")
-        self.received.append(bytes(msg.get_msgbuf()))
+        if self.record_input:
+            self.received.append(bytes(msg.get_msgbuf()))
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
         if ts not in (0, self.sysid) or tc not in (0, M.MAV_COMP_ID_AUTOPILOT1):
@@ -288,6 +291,15 @@ class MavlinkNode:
                 if msg_id not in built:
                     built[msg_id] = self.telemetry.build(msg_id)
                 self._send(link, built[msg_id])
+
+    def next_due(self) -> float:
+        """The simulated time :meth:`frame` next has something to send at: the heartbeat or a stream of a
+        link somebody listens to."""
+        t = self._next_heartbeat
+        for link in self.links.values():
+            if link.producing:
+                t = min(t, link.streams.next_time())
+        return t
 
     def flush_statustext(self) -> None:
         for severity, text in self.autopilot.outbox:

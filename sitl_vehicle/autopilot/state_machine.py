@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -93,16 +94,23 @@ class TargetOutcome(enum.Enum):
     OUT_OF_RANGE = "out_of_range"  # non-finite or absurd values: rejected
 
 
+def _sound() -> tuple[bool, str]:
+    return True, ""
+
+
 @dataclass(frozen=True)
 class VehicleState:
-    """The part of the vehicle the autopilot looks at (local NED, home = origin)."""
+    """The part of the vehicle the autopilot looks at (local NED, home = origin).
+
+    ``health`` is the vehicle's check, ``(True, "")`` or ``(False, reason)``; it is called only where a
+    rule needs it (arming), since a snapshot is taken every frame and the check costs more than the rest.
+    """
 
     position: np.ndarray
     velocity: np.ndarray
     yaw: float
     landed: bool
-    healthy: bool = True
-    health_reason: str = ""
+    health: Callable[[], tuple[bool, str]] = _sound
 
 
 @dataclass(frozen=True)
@@ -270,8 +278,9 @@ class Autopilot:
     def _arm_blocker(self, s: VehicleState) -> str | None:
         if not self._ekf_ready:
             return "Need Position Estimate" if not self.personality.is_px4 else "ekf2 missing data"
-        if not s.healthy:
-            return s.health_reason or "bad vehicle state"
+        healthy, reason = s.health()
+        if not healthy:
+            return reason or "bad vehicle state"
         if self.mode in (Mode.LAND, Mode.RTL):
             return "Mode not armable"
         if not s.landed:
@@ -614,7 +623,10 @@ class FlightStack:
     """An autopilot flying a ``Vehicle``: snapshots the vehicle, applies the autopilot's ``Output``.
 
     Pure (no I/O): the MAVLink endpoint and the unit tests drive the same object.  Time is the vehicle's
-    simulated time since boot.
+    simulated time since boot.  The vehicle moves only when the stack steps it, so its snapshot
+    (:meth:`state`) is taken once per step and shared by everything that looks at it until the next one:
+    the telemetry, the commands in between, and the next step's autopilot (its arrays are read, never
+    written).
     """
 
     def __init__(self, vehicle: Vehicle, autopilot: Autopilot) -> None:
@@ -622,20 +634,24 @@ class FlightStack:
         self.autopilot = autopilot
         self._applied: Setpoint | None = None
         self._hold_seq = autopilot._hold_seq
+        self._state: VehicleState | None = None
 
     @property
     def t(self) -> float:
         return self.vehicle.time
 
     def state(self) -> VehicleState:
-        v = self.vehicle
-        ok, reason = v.healthy()
-        return VehicleState(v.position_ned, v.velocity_ned, v.euler[2], v.landed, ok, reason)
+        """The vehicle as the last step left it."""
+        s = self._state
+        if s is None:
+            v = self.vehicle
+            s = self._state = VehicleState(v.position_ned, v.velocity_ned, v.euler[2], v.landed, v.healthy)
+        return s
 
     def step(self, dt: float) -> None:
         """Run the autopilot at the current time, apply its output, then advance the vehicle by ``dt``."""
-        out = self.autopilot.step(self.t, self.state())
         v = self.vehicle
+        out = self.autopilot.step(v.time, self.state())
         if out.armed != v.motors_armed:
             v.set_motors_armed(out.armed)
             self._applied = None
@@ -646,3 +662,4 @@ class FlightStack:
         self._applied = out.setpoint
         self._hold_seq = out.hold_seq
         v.step(dt)
+        self._state = None

@@ -163,6 +163,10 @@ class StreamSchedule:
     def interval(self, msg_id: int) -> float | None:
         return self.intervals.get(msg_id)
 
+    def next_time(self) -> float:
+        """When the next message falls due (``math.inf``: no stream)."""
+        return min(self.next_due.values(), default=math.inf)
+
     def due(self, t: float) -> list[int]:
         out = []
         for msg_id, interval in self.intervals.items():
@@ -249,27 +253,26 @@ class Telemetry:
         return self.mav.attitude_quaternion_encode(self._boot_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2])
 
     def local_position_ned(self) -> mavlink.MAVLink_message:
-        v = self.stack.vehicle
-        p, u = v.position_ned, v.velocity_ned
+        s = self.stack.state()
+        p, u = s.position, s.velocity
         return self.mav.local_position_ned_encode(self._boot_ms, p[0], p[1], p[2], u[0], u[1], u[2])
 
     def _geo(self) -> tuple[int, int, int]:
-        lat, lon, alt = self.home.geodetic(self.stack.vehicle.position_ned)
+        lat, lon, alt = self.home.geodetic(self.stack.state().position)
         return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0))
 
     def global_position_int(self) -> mavlink.MAVLink_message:
-        v = self.stack.vehicle
+        s = self.stack.state()
         lat, lon, alt = self._geo()
-        u = v.velocity_ned
-        hdg = int(round(math.degrees(v.euler[2]) * 100.0)) % 36000
-        rel = int(round(-v.position_ned[2] * 1000.0))
+        u = s.velocity
+        hdg = int(round(math.degrees(s.yaw) * 100.0)) % 36000
+        rel = int(round(-s.position[2] * 1000.0))
         vx, vy, vz = (int(max(-32767, min(32767, round(c * 100.0)))) for c in u)
         return self.mav.global_position_int_encode(self._boot_ms, lat, lon, alt, rel, vx, vy, vz, hdg)
 
     def gps_raw_int(self) -> mavlink.MAVLink_message:
-        v = self.stack.vehicle
         lat, lon, alt = self._geo()
-        u = v.velocity_ned
+        u = self.stack.state().velocity
         vel = int(min(65534, round(math.hypot(u[0], u[1]) * 100.0)))
         cog = int(round(math.degrees(math.atan2(u[1], u[0])) * 100.0)) % 36000
         return self.mav.gps_raw_int_encode(

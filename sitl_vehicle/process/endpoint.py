@@ -19,8 +19,15 @@
 * The UDP ground-station link (``udp_port``): bound to ``udp_bind``, it sends its channel to
   127.0.0.1:``udp_port`` (PX4 SITL: from 18570 + I to 14550, QGroundControl's port) and takes what
   comes back on its socket.
-* The fixed-step simulation loop paced by the mission clock (``select`` with a timeout between frames),
-  the tlog (every message received on any link, and what the main port's channel sent), periodic JSON
+* The fixed-step simulation loop paced by the mission clock: frame ``k`` (the autopilot, the vehicle
+  advanced by ``1 / frame_hz``, the node's due output) runs once its end ``k / frame_hz`` is due on the
+  wall clock, and input is handled between the frames as it comes, with the simulated time and the
+  state of the last frame run.  The loop sleeps in ``select`` until input comes or the next frame that
+  has output due (a stream, the heartbeat) is due, but at most ``MAX_OUTPUT_DELAY_S`` wall seconds, and
+  then runs every frame due by then (at most ``MAX_FRAMES_PER_WAKE`` before it reads input again):
+  a frame that sends nothing need not wake the process, and what it does produce (a STATUSTEXT) waits
+  no longer than that.  What every link got in one wake leaves in one write.
+* The tlog (every message received on any link, and what the main port's channel sent), periodic JSON
   status, real-time-factor reports.
 """
 
@@ -42,6 +49,10 @@ from sitl_vehicle.autopilot.mavlink_node import OUTBUF_LIMIT, MavlinkNode
 
 log = logging.getLogger(__name__)
 LOOPBACK = "127.0.0.1"
+#: The longest (wall seconds) the loop sleeps past a frame's due time (module docstring).
+MAX_OUTPUT_DELAY_S = 0.02
+#: Frames run in a row before input is read again, when the loop runs late.
+MAX_FRAMES_PER_WAKE = 8
 
 
 @dataclass
@@ -123,6 +134,7 @@ class Endpoint:
         self.stop = False
         self.listeners: list[_Listener] = []
         self.clients: list[_Client] = []
+        self._readers: list[socket.socket] | None = None  # what poll waits on (None: to be listed again)
         self._by_link: dict[int, _Client] = {}
         self.udp: socket.socket | None = None
         self.udp_link: int | None = None
@@ -139,6 +151,7 @@ class Endpoint:
                 self.udp.setblocking(False)
                 self.udp_link = node.open_link(ground_station=True)
             self.tlog = open(cfg.tlog, "wb") if cfg.tlog else None  # noqa: SIM115 - closed in close()
+            node.record_input = self.tlog is not None
         except OSError:
             self.close_sockets()
             raise
@@ -147,6 +160,8 @@ class Endpoint:
         self.epoch_known = cfg.epoch is not None
         self.adopt_epoch(cfg.epoch if cfg.epoch is not None else self.wall_start)
         self.meter = _RateMeter(self.wall_start, 0.0)
+        self.dt = 1.0 / cfg.frame_hz
+        self._max_idle_frames = max(1, int(MAX_OUTPUT_DELAY_S * cfg.speedup * cfg.frame_hz + 1e-9))
 
     def gcs_urls(self) -> list[str]:
         """The ground-station links as a GCS names them (pymavlink / MAVProxy URLs)."""
@@ -200,7 +215,8 @@ class Endpoint:
         out = node.take_output()
         if not out:
             return
-        self._log(out.get(self.listeners[0].channel, []))
+        if self.tlog is not None:
+            self._log(out.get(self.listeners[0].channel, []))
         for lid, chunks in out.items():
             data = b"".join(chunks)
             if lid == self.udp_link:
@@ -255,6 +271,7 @@ class Endpoint:
         if lst.holder is None:
             lst.holder = c
         self.clients.append(c)
+        self._readers = None
         self._by_link[link] = c
         node.count("tcp_connects")
 
@@ -265,6 +282,7 @@ class Endpoint:
         with contextlib.suppress(OSError):
             c.sock.close()
         self.clients.remove(c)
+        self._readers = None
         del self._by_link[c.link]
         lst = c.listener
         if lst.holder is c:
@@ -297,48 +315,63 @@ class Endpoint:
         self.node.count("rx_bytes", len(data))
         self.node.feed(self.udp_link, data)
 
-    def poll(self, timeout: float) -> None:
-        """Wait up to ``timeout`` wall seconds for input and handle it."""
-        readers: list[socket.socket] = [lst.sock for lst in self.listeners]
-        readers += [c.sock for c in self.clients]
-        if self.udp is not None:
-            readers.append(self.udp)
+    def poll(self, timeout: float, duration: float | None = None) -> None:
+        """Wait up to ``timeout`` wall seconds for input, run the frames due by then (:meth:`frames`), then
+        handle the input and send what the node produced."""
+        if self._readers is None:
+            self._readers = [lst.sock for lst in self.listeners] + [c.sock for c in self.clients]
+            if self.udp is not None:
+                self._readers.append(self.udp)
         writers = [c.sock for c in self.clients if c.pending]
         try:
-            r, w, _ = select.select(readers, writers, [], max(timeout, 0.0))
+            r, w, _ = select.select(self._readers, writers, [], max(timeout, 0.0))
         except InterruptedError:
             return
-        ready = set(r)
-        for lst in self.listeners:
-            if lst.sock in ready:
-                self._accept(lst)
-        for c in list(self.clients):
-            if c.sock in ready:
-                self._read(c)
-        if self.udp is not None and self.udp in ready:
-            self._read_udp()
-        for c in list(self.clients):
-            if c.sock in w:
-                self._flush(c)
+        self.frames(time.time(), duration)
+        if r:
+            ready = set(r)
+            for lst in self.listeners:
+                if lst.sock in ready:
+                    self._accept(lst)
+            for c in list(self.clients):
+                if c.sock in ready:
+                    self._read(c)
+            if self.udp is not None and self.udp in ready:
+                self._read_udp()
+        if w:
+            for c in list(self.clients):
+                if c.sock in w:
+                    self._flush(c)
         self._write_out()
+
+    def frames(self, now: float, duration: float | None = None) -> None:
+        """Run every frame whose end is due at wall time ``now`` (at most ``MAX_FRAMES_PER_WAKE``; none past
+        ``duration`` simulated seconds)."""
+        stack, node, dt = self.node.stack, self.node, self.dt
+        for _ in range(MAX_FRAMES_PER_WAKE):
+            if self.stop or self._done(duration) or self.wall_of_sim(stack.t + dt) > now:
+                return
+            stack.step(dt)
+            node.frame()
+
+    def _done(self, duration: float | None) -> bool:
+        return duration is not None and self.node.stack.t >= duration
+
+    def next_wake(self) -> float:
+        """Wall time of the next frame that has output due, or of the frame ``MAX_OUTPUT_DELAY_S`` allows to
+        wait for, whichever comes first (at least the next frame)."""
+        t, dt = self.node.stack.t, self.dt
+        # frames until t + n dt reaches the next due time, rounded down so as never to wake late
+        n = max(1, math.ceil((self.node.next_due() - 1e-9 - t) / dt - 1e-6))
+        return self.wall_of_sim(t + min(n, self._max_idle_frames) * dt)
 
     # ---------------------------------------------------------------------------------------- loop
     def run(self, duration: float | None = None) -> None:
         """Run until ``stop`` is set (by a signal handler) or ``duration`` simulated seconds passed."""
-        stack, node = self.node.stack, self.node
-        dt = 1.0 / self.cfg.frame_hz
         next_status = next_epoch_check = time.time()
         next_rtf = next_status + self.cfg.rtf_log_period_s
-        while not self.stop and (duration is None or stack.t < duration):
-            deadline = self.wall_of_sim(stack.t + dt)
-            self.poll(deadline - time.time())  # at least once per frame, even when running late
-            while not self.stop and time.time() < deadline:
-                self.poll(deadline - time.time())
-            if self.stop:
-                break
-            stack.step(dt)
-            node.frame()
-            self._write_out()
+        while not self.stop and not self._done(duration):
+            self.poll(self.next_wake() - time.time(), duration)
             now = time.time()
             if self.cfg.epoch_file and not self.epoch_known and now >= next_epoch_check:
                 next_epoch_check = now + 0.1

@@ -135,9 +135,7 @@ def test_arming_refused_until_estimator_ready_then_accepted():
 
 def test_arming_refused_on_bad_vehicle_state_with_reason():
     ap = Autopilot(Personality("ardupilot"), ParamTable("ardupilot", 1), AutopilotConfig(0.0))
-    bad = VehicleState(
-        np.zeros(3), np.zeros(3), 0.0, True, healthy=False, health_reason="crashed: touched down"
-    )
+    bad = VehicleState(np.zeros(3), np.zeros(3), 0.0, True, health=lambda: (False, "crashed: touched down"))
     assert ap.command(1.0, ARM_DISARM, ARM, bad) == FAILED
     assert ap.outbox[-1][1] == "Arm: crashed: touched down"
     px4 = Autopilot(Personality("px4"), ParamTable("px4", 1), AutopilotConfig(0.0))
