@@ -40,6 +40,7 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -70,6 +71,15 @@ MASK_YAW, MASK_YAW_RATE = (
     mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
 )
 
+#: SET_POSITION_TARGET_LOCAL_NED frames taken, and those of them relative to the vehicle's heading.
+_TARGET_FRAMES = (
+    mavlink.MAV_FRAME_LOCAL_NED,
+    mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+    mavlink.MAV_FRAME_BODY_NED,
+    mavlink.MAV_FRAME_BODY_OFFSET_NED,
+)
+_BODY_FRAMES = (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+
 MAX_POSITION_M = 10_000.0
 MAX_SPEED = 50.0
 MAX_ACCEL = 50.0
@@ -98,9 +108,9 @@ def _sound() -> tuple[bool, str]:
     return True, ""
 
 
-@dataclass(frozen=True)
-class VehicleState:
-    """The part of the vehicle the autopilot looks at (local NED, home = origin).
+class VehicleState(NamedTuple):
+    """The part of the vehicle the autopilot looks at (local NED, home = origin); a tuple, the cheapest
+    record to build every frame.
 
     ``health`` is the vehicle's check, ``(True, "")`` or ``(False, reason)``; it is called only where a
     rule needs it (arming), since a snapshot is taken every frame and the check costs more than the rest.
@@ -424,29 +434,30 @@ class Autopilot:
         self._advance(t, s)
         if self.mode is not Mode.GUIDED and not self.personality.is_px4:
             return TargetOutcome.IGNORED
-        use_pos, use_vel, use_acc = (not type_mask & m for m in (MASK_POS, MASK_VEL, MASK_ACC))
+        use_pos, use_vel, use_acc = (
+            not type_mask & MASK_POS,
+            not type_mask & MASK_VEL,
+            not type_mask & MASK_ACC,
+        )
         use_yaw, use_rate = not type_mask & MASK_YAW, not type_mask & MASK_YAW_RATE
         valid_combo = (use_pos and use_vel) or (use_vel and not use_pos) or (use_acc and not use_pos)
         valid_combo = valid_combo or (use_pos and not use_vel and not use_acc)
-        frames = (
-            mavlink.MAV_FRAME_LOCAL_NED,
-            mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-            mavlink.MAV_FRAME_BODY_NED,
-            mavlink.MAV_FRAME_BODY_OFFSET_NED,
-        )
-        if frame not in frames or not valid_combo:
+        if frame not in _TARGET_FRAMES or not valid_combo:
             self._invalid_target(t)
             return TargetOutcome.INVALID
-        vectors = [(use_pos, pos, MAX_POSITION_M), (use_vel, vel, MAX_SPEED), (use_acc, acc, MAX_ACCEL)]
-        for used, v, bound in vectors:
-            if used and not (all(math.isfinite(c) for c in v) and math.hypot(*v) <= bound):
+        for used, v, bound in (
+            (use_pos, pos, MAX_POSITION_M),
+            (use_vel, vel, MAX_SPEED),
+            (use_acc, acc, MAX_ACCEL),
+        ):
+            if used and not (all(map(math.isfinite, v)) and math.hypot(*v) <= bound):
                 return TargetOutcome.OUT_OF_RANGE
         if (use_yaw and not math.isfinite(yaw)) or (
             use_rate and not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_YAW_RATE)
         ):
             return TargetOutcome.OUT_OF_RANGE
-        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        body = frame in _BODY_FRAMES
+        c, sn = (math.cos(s.yaw), math.sin(s.yaw)) if body else (1.0, 0.0)
 
         def to_ned(v: tuple[float, float, float]) -> np.ndarray:
             x, y, z = v
@@ -455,7 +466,7 @@ class Autopilot:
         p_ned = to_ned(pos) if use_pos else None
         if p_ned is not None and frame != mavlink.MAV_FRAME_LOCAL_NED:
             p_ned = p_ned + s.position
-        if p_ned is not None and not np.all(np.abs(p_ned) <= MAX_POSITION_M):
+        if p_ned is not None and not all(abs(x) <= MAX_POSITION_M for x in p_ned.tolist()):
             return TargetOutcome.OUT_OF_RANGE
         yaw_abs = (yaw + s.yaw if body else yaw) if use_yaw else None
         self._target = _Target(

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from network.geo import enu_to_geodetic, ned_to_enu
+from network.geo import enu_to_geodetic
 from sitl_vehicle.autopilot.state_machine import (
     MASK_ACC,
     MASK_POS,
@@ -135,9 +136,10 @@ class Home:
     def origin(self) -> tuple[float, float, float]:
         return (self.lat, self.lon, self.alt)
 
-    def geodetic(self, ned: np.ndarray) -> tuple[float, float, float]:
-        """(lat, lon, alt AMSL) of a local NED point."""
-        return enu_to_geodetic(ned_to_enu(ned), self.origin)
+    def geodetic(self, ned: Sequence[float]) -> tuple[float, float, float]:
+        """(lat, lon, alt AMSL) of a local NED point (north, east, down)."""
+        north, east, down = ned
+        return enu_to_geodetic((east, north, -down), self.origin)
 
 
 @dataclass
@@ -244,7 +246,7 @@ class Telemetry:
     def attitude(self) -> mavlink.MAVLink_message:
         v = self.stack.vehicle
         r, p, y = v.euler
-        w = v.angular_velocity
+        w = v.angular_velocity.tolist()
         return self.mav.attitude_encode(self._boot_ms, r, p, y, w[0], w[1], w[2])
 
     def attitude_quaternion(self) -> mavlink.MAVLink_message:
@@ -254,25 +256,24 @@ class Telemetry:
 
     def local_position_ned(self) -> mavlink.MAVLink_message:
         s = self.stack.state()
-        p, u = s.position, s.velocity
+        p, u = s.position.tolist(), s.velocity.tolist()
         return self.mav.local_position_ned_encode(self._boot_ms, p[0], p[1], p[2], u[0], u[1], u[2])
 
     def _geo(self) -> tuple[int, int, int]:
-        lat, lon, alt = self.home.geodetic(self.stack.state().position)
+        lat, lon, alt = self.home.geodetic(self.stack.state().position.tolist())
         return int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0))
 
     def global_position_int(self) -> mavlink.MAVLink_message:
         s = self.stack.state()
         lat, lon, alt = self._geo()
-        u = s.velocity
         hdg = int(round(math.degrees(s.yaw) * 100.0)) % 36000
-        rel = int(round(-s.position[2] * 1000.0))
-        vx, vy, vz = (int(max(-32767, min(32767, round(c * 100.0)))) for c in u)
+        rel = int(round(-float(s.position[2]) * 1000.0))
+        vx, vy, vz = (max(-32767, min(32767, round(c * 100.0))) for c in s.velocity.tolist())
         return self.mav.global_position_int_encode(self._boot_ms, lat, lon, alt, rel, vx, vy, vz, hdg)
 
     def gps_raw_int(self) -> mavlink.MAVLink_message:
         lat, lon, alt = self._geo()
-        u = self.stack.state().velocity
+        u = self.stack.state().velocity.tolist()
         vel = int(min(65534, round(math.hypot(u[0], u[1]) * 100.0)))
         cog = int(round(math.degrees(math.atan2(u[1], u[0])) * 100.0)) % 36000
         return self.mav.gps_raw_int_encode(

@@ -27,6 +27,7 @@ or wrongly signed commands from any client are ignored and counted (``rejected_c
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import signal
@@ -245,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGINT, _stop)
     print(" ".join(["GCS", *endpoint.gcs_urls()]), flush=True)
     print(f"READY tcp:127.0.0.1:{endpoint.port}", flush=True)
+    gc.freeze()  # what start-up built stays: the collector's full passes need not walk it again and again
     wall0, cpu0 = time.time(), time.process_time()
     try:
         endpoint.run(args.duration)
