@@ -7,10 +7,12 @@ Scenarios come from ``etc-plan generate --n N`` (planned, separated trajectories
 that meets Assumption 3), written to a temporary folder.  In process: SITL vehicle cores from the run-up,
 wall time, real-time factor and vehicle-seconds per wall second; the growth exponent is the slope of
 log(wall) against log(N).  Processes: each N in turn at speedup 1 until the agents' tick gaps exceed 2
-periods (40 ms mission) at p99 or the run fails.  ``--quick``: N = 5, 10, 20 in process, 5 and 8 as
-processes.  ``--baseline REF``: the in-process figures of git revision REF too, measured in turns with
-the working tree (``bench/baseline.py``), side by side with the ratio; real-time factors by CPU time (the
-figure a loaded machine disturbs least) beside the wall-time ones.
+periods (40 ms mission) at p99 or the run fails; with the share of gaps over 2 periods and the lowest
+vehicle clock ratio any agent measured (the SITL's simulated time against the mission clock).
+``--quick``: N = 5, 10, 20 in process, 5 and 8 as processes.  ``--baseline REF``: the in-process figures
+of git revision REF too, measured in turns with the working tree (``bench/baseline.py``), side by side
+with the ratio; real-time factors by CPU time (the figure a loaded machine disturbs least) beside the
+wall-time ones.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.baseline import Trees, side_by_side  # noqa: E402
-from bench.common import by_role, fly_processes, machine_note, table  # noqa: E402
+from bench.common import by_role, fly_processes, machine_note, table, tick_gaps  # noqa: E402
 from bench.speed import AGENT_PERIOD_S, gap_stats, inprocess  # noqa: E402
 
 
@@ -102,6 +104,9 @@ def main() -> int:
             path = generated(n, folder)
             summary, usage = fly_processes(path, 1.0, folder / f"run_{n}")
             p50, p99, mx = gap_stats(folder / f"run_{n}")
+            gaps = np.concatenate([g for g in tick_gaps(folder / f"run_{n}").values() if g.size] or [[0.0]])
+            late = 100.0 * float(np.mean(gaps > 2 * AGENT_PERIOD_S))
+            ratios = [r for r in summary.get("vehicle_clock_ratio_min") or [] if r is not None]
             fails = summary.get("failures") or []
             ok = not fails and p99 <= 2e3 * AGENT_PERIOD_S
             roles = by_role(usage)
@@ -112,6 +117,8 @@ def main() -> int:
                     f"{p50:.1f}",
                     f"{p99:.1f}",
                     f"{mx:.1f}",
+                    f"{late:.2f}",
+                    f"{min(ratios):.3f}" if ratios else "-",
                     " ".join(f"{r} {c:.1f}%" for r, (c, _, _) in sorted(roles.items())),
                     "yes" if ok else ("failed: " + "; ".join(fails)[:80] if fails else "no"),
                 ]
@@ -129,6 +136,8 @@ def main() -> int:
                     "tick gap p50 ms",
                     "p99 ms",
                     "max ms",
+                    "gaps > 2 periods %",
+                    "vehicle clock ratio (lowest)",
                     "CPU % per process (mean)",
                     "deadlines met",
                 ),
