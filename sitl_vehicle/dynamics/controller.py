@@ -26,9 +26,14 @@ The velocity-only mode (no position) tracks ``v_r`` directly.
   torque gets what room is left.  Thrusts become commands through the inverse thrust curve.
 * On the ground (``landed``) with no demand to climb, the motors idle and the integrators are reset.
 
+With ArduCopter's position control (``guided_psc.py``) or PX4's (``px4_mpc.py``, the setpoint held as it
+came, not propagated) in place of the reference, position and velocity loops, the force they give goes
+through the thrust-vector and attitude stages above.
+
 The update is a compiled kernel (:func:`controller_update`, ``network.jit.kernel``) on the controller's
 state in one float array (``C_*`` indices) and its flattened gains, limits and airframe constants in
-another (``K_*``); :class:`FlightController` holds them for one vehicle,
+another (``K_*``), with the position control's arrays beside them; :class:`FlightController` holds them
+for one vehicle,
 ``sitl_vehicle.dynamics.vehicle.VehicleBatch`` in rows for a fleet.
 """
 
@@ -42,9 +47,11 @@ import numpy as np
 from network.jit import kernel
 from sitl_vehicle.dynamics import guided_psc as psc_k
 from sitl_vehicle.dynamics import physics as bk
+from sitl_vehicle.dynamics import px4_mpc as px4_k
 from sitl_vehicle.dynamics.airframe import Airframe
 from sitl_vehicle.dynamics.guided_psc import GuidedPositionControl
 from sitl_vehicle.dynamics.physics import QuadPhysics
+from sitl_vehicle.dynamics.px4_mpc import Px4PositionControl
 
 
 @dataclass(frozen=True)
@@ -102,8 +109,8 @@ CONTROLLER_SIZE = len(CONTROLLER_FIELDS)
 #: then the airframe's and the loop structure's.
 K_O, K_I, K_M = 0, 22, 32
 (K_MASS, K_GRAV, K_IX, K_IY, K_IZ, K_LIFTOFF, K_IDLE, K_OUTER_DIVIDER, K_D_CUTOFF_HZ,
- K_HAS_PSC) = range(42, 52)  # fmt: skip
-CONTROLLER_CONSTANTS = 52
+ K_HAS_PSC, K_HAS_PX4) = range(42, 53)  # fmt: skip
+CONTROLLER_CONSTANTS = 53
 
 
 @kernel
@@ -202,7 +209,10 @@ def _thrust_and_attitude(
 
 
 @kernel
-def _outer(c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, b: np.ndarray, dt: float) -> None:
+def _outer(
+    c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, xs: np.ndarray, xk: np.ndarray,
+    b: np.ndarray, dt: float,
+) -> None:  # fmt: skip
     """Reference -> position -> velocity -> thrust vector ``f`` and desired attitude ``q_d``, ``dz``."""
     kp_xy, acc_xy_half, kp_z, acc_z_half, max_sp_xy, max_up, max_down = (
         k[0],
@@ -227,13 +237,24 @@ def _outer(c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, b: np.n
     has_pos = c[C_HAS_POS] != 0.0
 
     if k[K_HAS_PSC] != 0.0:
+        s -= pk[psc_k.K_TARGET_DELAY]  # ArduCopter takes a streamed target this much after it was sent
         h = 0.5 * s * s
         fx, fy, fz = psc_k.psc_update(
             ps, pk, has_pos, px0 + vx0 * s + ax_r * h, py0 + vy0 * s + ay_r * h, pz0 + vz0 * s + az_r * h,
-            vx_r, vy_r, vz_r, ax_r, ay_r, az_r, b[bk.PX], b[bk.PY], b[bk.PZ], b[bk.VX], b[bk.VY], b[bk.VZ],
-            b[bk.AZ], mass, dt,
+            vx0 + ax_r * s, vy0 + ay_r * s, vz0 + az_r * s, ax_r, ay_r, az_r, b[bk.PX], b[bk.PY], b[bk.PZ],
+            b[bk.VX], b[bk.VY], b[bk.VZ], b[bk.AZ], mass, dt,
         )  # fmt: skip
+        yaw_r = psc_k.psc_yaw(ps, pk, yaw_r, dt)
         _thrust_and_attitude(c, k, pk, fx, fy, fz, ps[psc_k.LEAN_LIMITED] != 0.0, yaw_r, dt, False)
+        return
+    if k[K_HAS_PX4] != 0.0:  # PX4's, on its estimate, the setpoint held as it came (px4_mpc.py)
+        fx, fy, fz, psi = px4_k.px4_control(
+            xs, xk, has_pos, px0, py0, pz0, vx0, vy0, vz0, ax_r, ay_r, az_r, b[bk.PX], b[bk.PY], b[bk.PZ],
+            b[bk.VX], b[bk.VY], b[bk.VZ], b[bk.AX], b[bk.AY], b[bk.AZ], mass, dt,
+        )  # fmt: skip
+        # the airframe is turned by the heading error from what the autopilot believes
+        lean_limited = xs[px4_k.P_LEAN_LIMITED] != 0.0
+        _thrust_and_attitude(c, k, pk, fx, fy, fz, lean_limited, yaw_r + psi, dt, False)
         return
 
     # Position P -> velocity command, with speed limits.
@@ -350,15 +371,16 @@ def mix(
 
 @kernel
 def controller_update(
-    c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, b: np.ndarray, dt: float
-) -> tuple[float, float, float, float]:
+    c: np.ndarray, k: np.ndarray, ps: np.ndarray, pk: np.ndarray, xs: np.ndarray, xk: np.ndarray,
+    b: np.ndarray, dt: float,
+) -> tuple[float, float, float, float]:  # fmt: skip
     """Motor commands (0..1) for the body state ``b`` now; advances the reference and integrators by
-    ``dt``.  ``c``, ``k``: the controller's state and constants; ``ps``, ``pk``: its position control's
-    (read only with ``K_HAS_PSC``)."""
+    ``dt``.  ``c``, ``k``: the controller's state and constants; ``ps``, ``pk``: ArduCopter's position
+    control's (read only with ``K_HAS_PSC``); ``xs``, ``xk``: PX4's (read only with ``K_HAS_PX4``)."""
     count = int(c[C_COUNT])
     divider = int(k[K_OUTER_DIVIDER])
     if count == 0:
-        _outer(c, k, ps, pk, b, dt * divider)
+        _outer(c, k, ps, pk, xs, xk, b, dt * divider)
     count += 1
     c[C_COUNT] = 0.0 if count == divider else float(count)
     fx, fy, fz = c[C_F], c[C_F + 1], c[C_F + 2]
@@ -366,6 +388,8 @@ def controller_update(
         controller_reset(c, k)  # the position control's shaped target survives: a climb builds up there
         if k[K_HAS_PSC] != 0.0:
             psc_k.psc_on_ground(ps, b[bk.PX], b[bk.PY], b[bk.PZ])
+        if k[K_HAS_PX4] != 0.0:
+            px4_k.px4_reset(xs)
         idle = k[K_IDLE]
         return idle, idle, idle, idle
     k_att, yaw_weight, mr, my, kr, kd = k[K_I], k[K_I + 1], k[K_I + 2], k[K_I + 3], k[K_I + 4], k[K_I + 5]
@@ -472,16 +496,23 @@ class FlightController:
         limits: ControllerLimits | None = None,
         outer_divider: int = 2,
         psc: GuidedPositionControl | None = None,
+        px4: Px4PositionControl | None = None,
     ) -> None:
         self.airframe = af = airframe or Airframe()
         if outer_divider < 1:
             raise ValueError(f"outer_divider must be >= 1, got {outer_divider!r}")
+        if psc is not None and px4 is not None:
+            raise ValueError("one position control at a time: psc or px4")
         self.outer_divider = int(outer_divider)
         #: ArduCopter's position control (``guided_psc.py``) in place of the position and velocity loops
         #: of the cascade, and its attitude input shaping (ATC_INPUT_TC); None = the PX4-like cascade.
         self.psc = psc
         self._psc_state = psc.state if psc is not None else np.zeros(psc_k.PSC_SIZE)
         self._psc_constants = psc.constants if psc is not None else np.zeros(psc_k.PSC_CONSTANTS)
+        #: PX4's position control (``px4_mpc.py``) in place of them, fed the setpoint as it came.
+        self.px4 = px4
+        self._px4_state = px4.state if px4 is not None else np.zeros(px4_k.PX4_SIZE)
+        self._px4_constants = px4.constants if px4 is not None else np.zeros(px4_k.PX4_CONSTANTS)
         self.state = np.zeros(CONTROLLER_SIZE)
         self.constants = np.zeros(CONTROLLER_CONSTANTS)
         k = self.constants
@@ -491,6 +522,7 @@ class FlightController:
         k[K_IDLE] = af.spin_armed
         k[K_OUTER_DIVIDER] = self.outer_divider
         k[K_HAS_PSC] = 0.0 if psc is None else 1.0
+        k[K_HAS_PX4] = 0.0 if px4 is None else 1.0
         t_idle = af.max_thrust_per_motor * af.thrust_fraction(af.spin_armed)  # N per motor
         t_max = af.max_thrust_per_motor
         e = af.thrust_expo
@@ -605,6 +637,8 @@ class FlightController:
         controller_reset(self.state, self.constants)
         if self.psc is not None:
             self.psc.reset()
+        if self.px4 is not None:
+            self.px4.reset()
 
     def set_target(
         self,
@@ -635,8 +669,9 @@ class FlightController:
     def update(self, b: QuadPhysics, dt: float) -> tuple[float, float, float, float]:
         """Motor commands (0..1) for the body ``b`` now; advances the reference and integrators by ``dt``."""
         return controller_update(
-            self.state, self.constants, self._psc_state, self._psc_constants, b.state, float(dt)
-        )
+            self.state, self.constants, self._psc_state, self._psc_constants, self._px4_state,
+            self._px4_constants, b.state, float(dt),
+        )  # fmt: skip
 
     def _mix(
         self, collective: float, tau_x: float, tau_y: float, tau_z: float

@@ -17,7 +17,9 @@ then ``READY tcp:127.0.0.1:PORT`` once listening, and at exit one ``EXIT {...}``
 achieved real-time factor and the counters.  SIGTERM/SIGINT exit cleanly (tlog flushed).
 
 With ``--scenario``: home = the vehicle's trajectory start + initial_offset, projected to the ground
-(ENU z = 0) and converted with the scenario origin; system id = the vehicle id; wind from the scenario.
+(ENU z = 0), or ``--home-enu`` (``etc-fleet run`` gives each vehicle its ground point, from which the
+fleet takes off at once), converted with the scenario origin (or ``--origin``); system id = the vehicle
+id; wind from the scenario.
 
 With ``--signing-key-file`` (32 bytes, raw or 64 hex digits): MAVLink 2 signing on every link; unsigned
 or wrongly signed commands from any client are ignored and counted (``rejected_commands``,
@@ -93,8 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=tuple(MODELS),
         default=None,
         help="the flight model: arducopter, ArduCopter's GUIDED control (PSC_*, WPNAV_*; the ardupilot"
-        " default); px4, PX4's gains on PX4 SIH's airframe (MPC_*, SIH_*); ideal, a tight cascade (the px4"
-        " default for now)",
+        " default); px4, PX4's position control and estimator on PX4 SIH's airframe (MPC_*, EKF2_GPS_DELAY,"
+        " SIH_*; the px4 default); ideal, a tight cascade that tracks within centimetres",
     )
     p.add_argument("--port", type=int, default=None, help="TCP port override (0: any free port)")
     p.add_argument(
@@ -140,7 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--home", type=Triple("LAT,LON,ALT"), default=None, metavar="LAT,LON,ALT")
     p.add_argument(
-        "--home-enu", type=Triple("E,N,U"), default=None, metavar="E,N,U", help="home relative to --origin"
+        "--home-enu",
+        type=Triple("E,N,U"),
+        default=None,
+        metavar="E,N,U",
+        help="home relative to --origin (with --scenario, to its origin unless --origin)",
     )
     p.add_argument(
         "--origin",
@@ -174,7 +180,8 @@ def _resolve(args: argparse.Namespace) -> tuple[Home, int, WindModel | None]:
             raise ValueError("--scenario needs --id N")
         sc = load_scenario(args.scenario)
         spec = sc.vehicle(args.id)
-        lat, lon, alt = enu_to_geodetic(spec.ground_below_start(), sc.origin)
+        home_enu = spec.ground_below_start() if args.home_enu is None else np.array(args.home_enu)
+        lat, lon, alt = enu_to_geodetic(home_enu, args.origin or sc.origin)
         wind_model = WindModel.from_spec(sc.wind_for(args.id))
         wind = None if wind_model.calm else wind_model
         if args.sysid is None:
@@ -213,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
         udp_bind = args.udp_bind if args.udp_bind is not None else 0 if free else 18570 + args.instance
         personality = Personality(args.personality)
         model = flight_model(args.controller, personality.name)
-        params = param_table(model, personality.name, sysid)
+        params = param_table(model, personality.name, sysid, args.speedup)
         vehicle = build_vehicle(model, params, wind)
         autopilot = Autopilot(personality, params, AutopilotConfig(args.ekf_delay, home.alt))
         stack = FlightStack(vehicle, autopilot)

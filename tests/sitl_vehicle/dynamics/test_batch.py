@@ -1,5 +1,6 @@
 """A fleet of vehicle cores stepped as one batch (VehicleBatch) against each stepped alone (Vehicle.step):
-the same kernel on the same inputs, so the same floats."""
+the same kernel on the same inputs, so the same floats (ArduCopter's and PX4's position controls and
+PX4's estimator included)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,10 @@ import math
 import numpy as np
 
 from sitl_vehicle.autopilot.flight_models import MODELS, default_vehicle
+from sitl_vehicle.dynamics.controller import CONTROLLER_SIZE
+from sitl_vehicle.dynamics.guided_psc import PSC_SIZE
+from sitl_vehicle.dynamics.physics import BODY_SIZE
+from sitl_vehicle.dynamics.px4_mpc import P_HEADING
 from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle, VehicleBatch
 from sitl_vehicle.dynamics.wind import Gust, WindModel
 
@@ -29,6 +34,15 @@ def _fleet() -> list[Vehicle]:
     return out
 
 
+def _state(v: Vehicle) -> np.ndarray:
+    """Everything the vehicle core keeps and reports: body, controller, both position controls' states,
+    and the position, velocity and heading the autopilot reports (PX4's estimate of them)."""
+    c = v.controller
+    return np.concatenate(
+        [v.physics.state, c.state, c._psc_state, c._px4_state, v.position_ned, v.velocity_ned, v.euler]
+    )
+
+
 def _fly(vehicles: list[Vehicle], step) -> np.ndarray:
     """A 3 s circle of setpoints at 50 Hz (each vehicle its own phase); every state after every tick."""
     rows = []
@@ -44,7 +58,7 @@ def _fly(vehicles: list[Vehicle], step) -> np.ndarray:
                 )
             )
         step(0.02)
-        rows.append([np.concatenate([v.physics.state, v.controller.state]) for v in vehicles])
+        rows.append([_state(v) for v in vehicles])
     return np.array(rows)
 
 
@@ -59,6 +73,11 @@ def test_a_batch_gives_the_floats_of_each_vehicle_alone():
     assert np.array_equal(a, b)  # the same kernel: bit for bit
     # and they flew: every vehicle moved off its start
     assert np.all(np.abs(a[-1, :, 0]) + np.abs(a[-1, :, 1]) > 0.5)
+    # the px4 model's estimator ran in both: its heading error walked
+    px4 = [i for i, v in enumerate(alone) if v.controller.px4 is not None]
+    assert px4, "no px4 vehicle in the fleet"
+    heading = BODY_SIZE + CONTROLLER_SIZE + PSC_SIZE + P_HEADING
+    assert np.all(a[-1, px4, heading] != a[0, px4, heading])
 
 
 def test_a_vehicle_in_a_batch_still_takes_commands_and_reports_its_state():
