@@ -38,7 +38,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -69,6 +71,15 @@ MASK_YAW, MASK_YAW_RATE = (
     mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE,
 )
 
+#: SET_POSITION_TARGET_LOCAL_NED frames taken, and those of them relative to the vehicle's heading.
+_TARGET_FRAMES = (
+    mavlink.MAV_FRAME_LOCAL_NED,
+    mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
+    mavlink.MAV_FRAME_BODY_NED,
+    mavlink.MAV_FRAME_BODY_OFFSET_NED,
+)
+_BODY_FRAMES = (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
+
 MAX_POSITION_M = 10_000.0
 MAX_SPEED = 50.0
 MAX_ACCEL = 50.0
@@ -93,16 +104,23 @@ class TargetOutcome(enum.Enum):
     OUT_OF_RANGE = "out_of_range"  # non-finite or absurd values: rejected
 
 
-@dataclass(frozen=True)
-class VehicleState:
-    """The part of the vehicle the autopilot looks at (local NED, home = origin)."""
+def _sound() -> tuple[bool, str]:
+    return True, ""
+
+
+class VehicleState(NamedTuple):
+    """The part of the vehicle the autopilot looks at (local NED, home = origin); a tuple, the cheapest
+    record to build every frame.
+
+    ``health`` is the vehicle's check, ``(True, "")`` or ``(False, reason)``; it is called only where a
+    rule needs it (arming), since a snapshot is taken every frame and the check costs more than the rest.
+    """
 
     position: np.ndarray
     velocity: np.ndarray
     yaw: float
     landed: bool
-    healthy: bool = True
-    health_reason: str = ""
+    health: Callable[[], tuple[bool, str]] = _sound
 
 
 @dataclass(frozen=True)
@@ -270,8 +288,9 @@ class Autopilot:
     def _arm_blocker(self, s: VehicleState) -> str | None:
         if not self._ekf_ready:
             return "Need Position Estimate" if not self.personality.is_px4 else "ekf2 missing data"
-        if not s.healthy:
-            return s.health_reason or "bad vehicle state"
+        healthy, reason = s.health()
+        if not healthy:
+            return reason or "bad vehicle state"
         if self.mode in (Mode.LAND, Mode.RTL):
             return "Mode not armable"
         if not s.landed:
@@ -415,29 +434,30 @@ class Autopilot:
         self._advance(t, s)
         if self.mode is not Mode.GUIDED and not self.personality.is_px4:
             return TargetOutcome.IGNORED
-        use_pos, use_vel, use_acc = (not type_mask & m for m in (MASK_POS, MASK_VEL, MASK_ACC))
+        use_pos, use_vel, use_acc = (
+            not type_mask & MASK_POS,
+            not type_mask & MASK_VEL,
+            not type_mask & MASK_ACC,
+        )
         use_yaw, use_rate = not type_mask & MASK_YAW, not type_mask & MASK_YAW_RATE
         valid_combo = (use_pos and use_vel) or (use_vel and not use_pos) or (use_acc and not use_pos)
         valid_combo = valid_combo or (use_pos and not use_vel and not use_acc)
-        frames = (
-            mavlink.MAV_FRAME_LOCAL_NED,
-            mavlink.MAV_FRAME_LOCAL_OFFSET_NED,
-            mavlink.MAV_FRAME_BODY_NED,
-            mavlink.MAV_FRAME_BODY_OFFSET_NED,
-        )
-        if frame not in frames or not valid_combo:
+        if frame not in _TARGET_FRAMES or not valid_combo:
             self._invalid_target(t)
             return TargetOutcome.INVALID
-        vectors = [(use_pos, pos, MAX_POSITION_M), (use_vel, vel, MAX_SPEED), (use_acc, acc, MAX_ACCEL)]
-        for used, v, bound in vectors:
-            if used and not (all(math.isfinite(c) for c in v) and math.hypot(*v) <= bound):
+        for used, v, bound in (
+            (use_pos, pos, MAX_POSITION_M),
+            (use_vel, vel, MAX_SPEED),
+            (use_acc, acc, MAX_ACCEL),
+        ):
+            if used and not (all(map(math.isfinite, v)) and math.hypot(*v) <= bound):
                 return TargetOutcome.OUT_OF_RANGE
         if (use_yaw and not math.isfinite(yaw)) or (
             use_rate and not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_YAW_RATE)
         ):
             return TargetOutcome.OUT_OF_RANGE
-        body = frame in (mavlink.MAV_FRAME_BODY_NED, mavlink.MAV_FRAME_BODY_OFFSET_NED)
-        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        body = frame in _BODY_FRAMES
+        c, sn = (math.cos(s.yaw), math.sin(s.yaw)) if body else (1.0, 0.0)
 
         def to_ned(v: tuple[float, float, float]) -> np.ndarray:
             x, y, z = v
@@ -446,7 +466,7 @@ class Autopilot:
         p_ned = to_ned(pos) if use_pos else None
         if p_ned is not None and frame != mavlink.MAV_FRAME_LOCAL_NED:
             p_ned = p_ned + s.position
-        if p_ned is not None and not np.all(np.abs(p_ned) <= MAX_POSITION_M):
+        if p_ned is not None and not all(abs(x) <= MAX_POSITION_M for x in p_ned.tolist()):
             return TargetOutcome.OUT_OF_RANGE
         yaw_abs = (yaw + s.yaw if body else yaw) if use_yaw else None
         self._target = _Target(
@@ -614,7 +634,10 @@ class FlightStack:
     """An autopilot flying a ``Vehicle``: snapshots the vehicle, applies the autopilot's ``Output``.
 
     Pure (no I/O): the MAVLink endpoint and the unit tests drive the same object.  Time is the vehicle's
-    simulated time since boot.
+    simulated time since boot.  The vehicle moves only when the stack steps it, so its snapshot
+    (:meth:`state`) is taken once per step and shared by everything that looks at it until the next one:
+    the telemetry, the commands in between, and the next step's autopilot (its arrays are read, never
+    written).
     """
 
     def __init__(self, vehicle: Vehicle, autopilot: Autopilot) -> None:
@@ -622,20 +645,24 @@ class FlightStack:
         self.autopilot = autopilot
         self._applied: Setpoint | None = None
         self._hold_seq = autopilot._hold_seq
+        self._state: VehicleState | None = None
 
     @property
     def t(self) -> float:
         return self.vehicle.time
 
     def state(self) -> VehicleState:
-        v = self.vehicle
-        ok, reason = v.healthy()
-        return VehicleState(v.position_ned, v.velocity_ned, v.euler[2], v.landed, ok, reason)
+        """The vehicle as the last step left it."""
+        s = self._state
+        if s is None:
+            v = self.vehicle
+            s = self._state = VehicleState(v.position_ned, v.velocity_ned, v.euler[2], v.landed, v.healthy)
+        return s
 
     def step(self, dt: float) -> None:
         """Run the autopilot at the current time, apply its output, then advance the vehicle by ``dt``."""
-        out = self.autopilot.step(self.t, self.state())
         v = self.vehicle
+        out = self.autopilot.step(v.time, self.state())
         if out.armed != v.motors_armed:
             v.set_motors_armed(out.armed)
             self._applied = None
@@ -646,3 +673,4 @@ class FlightStack:
         self._applied = out.setpoint
         self._hold_seq = out.hold_seq
         v.step(dt)
+        self._state = None
