@@ -76,6 +76,7 @@ from etc_agent.agent.peer_link import PeerLink
 from etc_agent.agent.preflight import dry_run_plan, preflight_report
 from etc_agent.agent.vehicle_link import LinkError, VehicleLink, mavlink_url
 from etc_agent.coordination.agent_core import AGENT_RATE_HZ, AgentCore, loop_period_s
+from etc_agent.coordination.rehearsal import rehearse
 from etc_agent.coordination.rejoin import project_on_path, rate_along_path, rejoin_seq_base
 from etc_agent.coordination.setpoint_limits import (
     FEEDFORWARD_MODES,
@@ -725,6 +726,9 @@ def _run(agent: Agent, args: argparse.Namespace, veh: VehicleLink, peer: PeerLin
         problems = agent.dry_run(veh)
         detail = "dry run: " + ("; ".join(problems) if problems else "every check passed")
         return ("failed", detail, 1) if problems else ("stopped", detail, 0)
+    t0 = time.monotonic()
+    rehearse(agent.sc)  # no kernel loads in flight (etc_agent.coordination.rehearsal)
+    agent.info("tick rehearsed", wall_s=round(time.monotonic() - t0, 3))
     if args.rejoin:
         agent.connect(veh, rejoin=True)
         m = agent.resume(veh, peer)

@@ -4,14 +4,14 @@ A process loads the kernels' machine code from the on-disk cache in well under a
 is cold (a fresh machine, a kernel just changed) the first caller compiles them, about 15 CPU seconds.
 Ten children compiling at once on two cores would pass their READY timeout, so the launcher compiles them
 first, once, by calling what the processes call: a vehicle core of the fleet's flight model stepped
-(``Vehicle.step``), and one agent's core stepped past t = 0 (``AgentCore.step``).
+(``Vehicle.step``), and an agent's tick rehearsed (:func:`etc_agent.coordination.rehearsal.rehearse`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from etc_agent.coordination.agent_core import AgentCore
+from etc_agent.coordination.rehearsal import rehearse
 from network.scenario import Scenario
 from sitl_vehicle.autopilot.flight_models import default_vehicle, flight_model
 from sitl_vehicle.dynamics.vehicle import Setpoint
@@ -21,10 +21,7 @@ from sitl_vehicle.dynamics.wind import WindModel
 def warm_kernels(scenario: Scenario, controller: str | None, personality: str, vehicle: bool = True) -> None:
     """Compile (or load) the kernels an ``etc-agent`` and (``vehicle``) a ``sitl-vehicle`` of
     ``controller`` run."""
-    agent = AgentCore(scenario, scenario.ids[0])
-    p = agent.path(0.0)
-    agent.step(-0.02, p, np.zeros(3))
-    agent.step(0.02, p, np.zeros(3))
+    rehearse(scenario)
     if not vehicle:
         return
     wind = WindModel(turbulence_intensity=1.0)  # the windy kernels too: a scenario may have wind
