@@ -24,10 +24,12 @@ SC = load_scenario(PAPER)
 pytestmark = pytest.mark.integration
 
 #: The speedup of each autopilot's run (ETC_REAL_SPEEDUP overrides both): what five instances plus the
-#: fleet hold on a 2-core machine.  ArduCopter keeps 4 (clock ratio 0.996 or better with other work on
-#: the machine); PX4 SIH keeps 1 (0.98) but falls to 0.89 x 2, and the agents stop a run whose vehicle's
-#: clock falls behind (a loaded machine fails a run, it does not fly it badly).
-SPEEDUP = {"arducopter": 4.0, "px4": 1.0}
+#: fleet hold on a 2-core machine.  ArduCopter keeps 2 (clock ratio 0.998, agent tick gaps within 34
+#: mission ms, events 2 2 7 9 10 as in process); at 4 the instances and agents fill both cores and
+#: three runs of six fell behind (clock ratios 0.69-0.97, spreads 0.37-0.85 s).  PX4 SIH keeps 1 (0.98)
+#: but falls to 0.89 x 2, and the agents stop a run whose vehicle's clock falls behind (a loaded machine
+#: fails a run, it does not fly it badly).
+SPEEDUP = {"arducopter": 2.0, "px4": 1.0}
 if os.environ.get("ETC_REAL_SPEEDUP"):
     SPEEDUP = dict.fromkeys(SPEEDUP, float(os.environ["ETC_REAL_SPEEDUP"]))
 
