@@ -463,11 +463,19 @@ class Agent:
         print(f"DRY-RUN {verdict}", flush=True)
         return problems
 
+    def rehearse(self) -> None:
+        """Load every kernel the tick calls now, not in flight (:mod:`etc_agent.coordination.rehearsal`)."""
+        t0 = time.monotonic()
+        rehearse(self.sc)
+        self.info("tick rehearsed", wall_s=round(time.monotonic() - t0, 3))
+
     # -- rejoining ---------------------------------------------------------------------------------
     def resume(self, veh: VehicleLink, peer: PeerLink) -> MissionAnnouncement:
         """Take the start announcement (already out: PeerLink queries it) and reset the coordination to
         the vehicle's state now."""
         here = veh.tm.pos_ned.copy()
+        veh.send_setpoint(here)  # the vehicle coasts on its last setpoint until it hears this
+        self.rehearse()
         deadline = time.monotonic() + self.wall(self.args.start_timeout)
         m = None
         while m is None:
@@ -726,13 +734,11 @@ def _run(agent: Agent, args: argparse.Namespace, veh: VehicleLink, peer: PeerLin
         problems = agent.dry_run(veh)
         detail = "dry run: " + ("; ".join(problems) if problems else "every check passed")
         return ("failed", detail, 1) if problems else ("stopped", detail, 0)
-    t0 = time.monotonic()
-    rehearse(agent.sc)  # no kernel loads in flight (etc_agent.coordination.rehearsal)
-    agent.info("tick rehearsed", wall_s=round(time.monotonic() - t0, 3))
     if args.rejoin:
         agent.connect(veh, rejoin=True)
         m = agent.resume(veh, peer)
     else:
+        agent.rehearse()
         agent.preflight(veh, peer)
         m = agent.wait_start(veh, peer)
     peer.report("running")

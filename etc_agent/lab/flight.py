@@ -171,13 +171,27 @@ class FlightClient:
             *pos, *vel, *acc, 0.0, 0.0,
         )  # fmt: skip
 
-    def command(self, cmd: int, *params: float, wall_s: float = 3.0) -> int:
-        """COMMAND_LONG and its COMMAND_ACK's result (holds keep flowing meanwhile)."""
+    def command(self, cmd: int, *params: float, wall_s: float = 5.0, resend_s: float = 1.0) -> int:
+        """COMMAND_LONG and its COMMAND_ACK's result (holds keep flowing meanwhile), sent again with the
+        confirmation field counting up every ``resend_s`` wall seconds without an ACK, as MAVLink's
+        command protocol has a ground station do (a PX4 instance busy booting beside others has let
+        one pass unanswered)."""
         p = list(params) + [0.0] * (7 - len(params))
         self.acks.pop(cmd, None)
-        self.m.mav.command_long_send(self.m.target_system, M.MAV_COMP_ID_AUTOPILOT1, cmd, 0, *p)
-        self._pump(lambda _m: cmd in self.acks, wall_s, f"COMMAND_ACK of {cmd}")
-        return self.acks[cmd]
+        deadline = time.monotonic() + wall_s
+        confirmation = 0
+        while True:
+            self.m.mav.command_long_send(
+                self.m.target_system, M.MAV_COMP_ID_AUTOPILOT1, cmd, confirmation, *p
+            )
+            wait = min(resend_s, max(deadline - time.monotonic(), 0.0))
+            try:
+                self._pump(lambda _m: cmd in self.acks, wait, f"COMMAND_ACK of {cmd}")
+                return self.acks[cmd]
+            except FlightError as exc:
+                if time.monotonic() >= deadline:
+                    raise FlightError(f"{exc} (sent {confirmation + 1} times over {wall_s:.0f} s)") from None
+            confirmation = min(confirmation + 1, 255)
 
     def set_param(self, name: str, value: float, wall_s: float = 10.0) -> float:
         """PARAM_SET (REAL32) and the value of the PARAM_VALUE that echoes it."""
