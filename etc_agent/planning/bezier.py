@@ -24,19 +24,25 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import comb
 
 from network.jit import kernel
+
+
+def binomials(degree: int) -> np.ndarray:
+    """``C(degree, k)`` for ``k = 0..degree`` as floats (exact: Python's integers, not scipy's, whose
+    import costs an agent 0.4 s at start-up)."""
+    return np.array([math.comb(degree, k) for k in range(degree + 1)], dtype=float)
 
 
 def bernstein_basis(degree: int, s: np.ndarray | float) -> np.ndarray:
     """Bernstein basis matrix ``B[i, k] = B_k^degree(s_i)`` (shape ``(len(s), degree + 1)``)."""
     s = np.atleast_1d(np.asarray(s, dtype=float))[:, None]
     k = np.arange(degree + 1)
-    return comb(degree, k) * s**k * (1.0 - s) ** (degree - k)
+    return binomials(degree) * s**k * (1.0 - s) ** (degree - k)
 
 
 def _de_casteljau_split(q: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +135,7 @@ class Bezier:
         m = p.shape[0] - 1
         self._k = np.arange(m + 1, dtype=float)
         self._mk = m - self._k
-        self._comb = comb(m, self._k)
+        self._comb = binomials(m)
         self._taylor: np.ndarray | None = None
 
     # -- basic properties --------------------------------------------------------------------------
