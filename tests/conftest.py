@@ -1,20 +1,30 @@
-"""The whole suite's set-up: the compiled kernels (network/jit.py) made ready once, before any test.
+"""The whole suite's set-up, once, before any test: the compiled kernels (network/jit.py) made ready, and
+the project's bytecode written.
 
-On a fresh machine the first call compiles them (15-20 CPU seconds); a test that starts several vehicle
-or agent processes at once would otherwise have each child compile them on its own, on two cores, inside
-its READY timeout.  Later runs load them from the on-disk cache in well under a second."""
+On a fresh machine the kernels' first call compiles them (15-20 CPU seconds); a test that starts several
+vehicle or agent processes at once would otherwise have each child compile them on its own, on two cores,
+inside its READY timeout.  Later runs load them from the on-disk cache in well under a second.
+
+Where ``PYTHONDONTWRITEBYTECODE`` is set (CI machines set it), no process writes the project's bytecode,
+so every vehicle, agent and gate process the suite starts (hundreds) would compile the project's modules
+from source: a quarter of a second of each start-up.  ``compileall`` writes it once (git ignores it;
+Python recompiles any module whose source is newer)."""
 
 from __future__ import annotations
+
+import compileall
 
 import pytest
 
 from etc_agent.fleet.warm import warm_kernels
 from network.scenario import load_scenario
-from tests.paths import PAPER
+from tests.paths import PAPER, ROOT
 
 
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels() -> None:
+    for package in ("etc_agent", "sitl_vehicle", "network"):
+        compileall.compile_dir(ROOT / package, quiet=1)
     sc = load_scenario(PAPER)
     for controller, personality in ((None, "ardupilot"), ("ideal", "ardupilot"), ("px4", "px4")):
         warm_kernels(sc, controller, personality)
