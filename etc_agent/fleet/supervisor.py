@@ -18,7 +18,9 @@ Run folder::
     failures
     figures/*.png       the paper's figures (etc_agent/fleet/report.py)
 
-Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
+Start-up overlaps on the machine's cores: the gate boots while the launcher loads the kernels, the
+vehicles while the gate finishes, and each agent starts as soon as its vehicle listens (the later
+vehicles still booting).  Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
 (then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C / SIGTERM
 (the summary then records ``interrupted``).
 
@@ -282,15 +284,10 @@ class Fleet:
         self.endpoint = f"{'tls' if o.secure else 'tcp'}/127.0.0.1:{port}"
         if o.secure:
             self.issue_credentials()
-        # else every child would compile a cold kernel cache at once
-        warm_kernels(
-            sc, o.controller, o.personality, vehicle=o.vehicle_urls is None and o.vehicles == "bundled"
-        )
-        py = "-m"
         gate = self.start(
             "gate",
             [
-                py,
+                "-m",
                 "network.gate.cli",
                 "--scenario",
                 str(self.scenario_path),
@@ -305,51 +302,15 @@ class Fleet:
                 *self.log_level_args(),
             ],
         )
-        self.wait_line(gate, "READY", 30.0)
+        # while the gate boots; else every child would compile a cold kernel cache at once
+        warm_kernels(
+            sc, o.controller, o.personality, vehicle=o.vehicle_urls is None and o.vehicles == "bundled"
+        )
+        booting: dict[int, Child] = {}
         if o.vehicles in autopilot_sitl.KINDS:
             self.start_autopilots()
         elif o.vehicle_urls is None and o.vehicles == "bundled":
-            vehicles = {}
-            points = self.ground_points()  # None: each boots below its start (shared homes take turns)
-            for v in sc.vehicles:
-                home = []
-                if points is not None:
-                    origin = o.origin or sc.origin
-                    home = ["--home-enu=" + ",".join(repr(float(x)) for x in points[v.id])]
-                    home += ["--origin=" + ",".join(repr(float(x)) for x in origin)]
-                vehicles[v.id] = self.start(
-                    f"vehicle_{v.id}",
-                    [
-                        py,
-                        "sitl_vehicle.process.cli",
-                        "--scenario",
-                        str(self.scenario_path),
-                        "--id",
-                        str(v.id),
-                        "--port",
-                        "0",
-                        "--speedup",
-                        repr(o.speedup),
-                        "--personality",
-                        o.personality,
-                        "--controller",
-                        flight_model(o.controller, o.personality).name,
-                        "--ekf-delay",
-                        repr(o.ekf_delay),
-                        "--tlog",
-                        str(self.out / f"vehicle_{v.id}.tlog"),
-                        "--status",
-                        str(self.out / f"vehicle_{v.id}_status.json"),
-                        "--epoch-file",  # so that the scenario's wind gusts blow in mission time
-                        str(self.out / EPOCH_FILE),
-                        *home,
-                        *self.signing_args(v.id),
-                        *self.log_level_args(),
-                    ],
-                )
-            for vid, child in vehicles.items():
-                self.urls[vid] = self.wait_line(child, "READY", 30.0)
-                self.gcs[vid] = self.wait_line(child, "GCS", 5.0).split()
+            booting = self.start_vehicles()
         else:
             for v in sc.vehicles:
                 if not v.mavlink:
@@ -357,28 +318,80 @@ class Fleet:
                         f"vehicle {v.id} has no MAVLink URL (--vehicle-urls or vehicles.mavlink)"
                     )
                 self.urls[v.id] = v.mavlink
-        key = self.opts.fleet_key_file
-        for v in sc.vehicles:
-            agent = AgentInvocation(
-                scenario=self.scenario_path,
-                vid=v.id,
-                mavlink=self.urls[v.id],
-                zenoh=(self.endpoint,),
-                log_dir=self.out,
-                speedup=o.speedup,
-                comm=o.comm,
-                margin=o.margin,
-                origin=o.origin,
-                refresh=o.refresh,
-                feedforward=o.feedforward,
-                fleet_key_file=None if key is None else Path(key).resolve(),
-                signing_key_file=self.signing_keys.get(v.id),
-                tls=self.tls.get(agent_name(v.id)),
-                log_level=o.log_level,
-            )
-            argv = [py, "etc_agent.agent.cli", *agent.argv()]
-            self.start(f"agent_{v.id}", argv)
+        self.wait_line(gate, "READY", 30.0)
+        for vid in sc.ids:  # each agent starts while the later vehicles boot
+            if vid in booting:
+                self.urls[vid] = self.wait_line(booting[vid], "READY", 30.0)
+                self.gcs[vid] = self.wait_line(booting[vid], "GCS", 5.0).split()
+            self.start_agent(vid)
         self.write_run_json()
+
+    def start_vehicles(self) -> dict[int, Child]:
+        """One bundled ``sitl-vehicle`` per vehicle, on its ground point where the plan leaves them; the
+        children by id, still booting."""
+        o, sc = self.opts, self.sc
+        vehicles = {}
+        points = self.ground_points()  # None: each boots below its start (shared homes take turns)
+        for v in sc.vehicles:
+            home = []
+            if points is not None:
+                origin = o.origin or sc.origin
+                home = ["--home-enu=" + ",".join(repr(float(x)) for x in points[v.id])]
+                home += ["--origin=" + ",".join(repr(float(x)) for x in origin)]
+            vehicles[v.id] = self.start(
+                f"vehicle_{v.id}",
+                [
+                    "-m",
+                    "sitl_vehicle.process.cli",
+                    "--scenario",
+                    str(self.scenario_path),
+                    "--id",
+                    str(v.id),
+                    "--port",
+                    "0",
+                    "--speedup",
+                    repr(o.speedup),
+                    "--personality",
+                    o.personality,
+                    "--controller",
+                    flight_model(o.controller, o.personality).name,
+                    "--ekf-delay",
+                    repr(o.ekf_delay),
+                    "--tlog",
+                    str(self.out / f"vehicle_{v.id}.tlog"),
+                    "--status",
+                    str(self.out / f"vehicle_{v.id}_status.json"),
+                    "--epoch-file",  # so that the scenario's wind gusts blow in mission time
+                    str(self.out / EPOCH_FILE),
+                    *home,
+                    *self.signing_args(v.id),
+                    *self.log_level_args(),
+                ],
+            )
+        return vehicles
+
+    def start_agent(self, vid: int) -> None:
+        """Start vehicle ``vid``'s agent on its MAVLink URL and the gate's endpoint."""
+        o = self.opts
+        key = o.fleet_key_file
+        agent = AgentInvocation(
+            scenario=self.scenario_path,
+            vid=vid,
+            mavlink=self.urls[vid],
+            zenoh=(self.endpoint,),
+            log_dir=self.out,
+            speedup=o.speedup,
+            comm=o.comm,
+            margin=o.margin,
+            origin=o.origin,
+            refresh=o.refresh,
+            feedforward=o.feedforward,
+            fleet_key_file=None if key is None else Path(key).resolve(),
+            signing_key_file=self.signing_keys.get(vid),
+            tls=self.tls.get(agent_name(vid)),
+            log_level=o.log_level,
+        )
+        self.start(f"agent_{vid}", ["-m", "etc_agent.agent.cli", *agent.argv()])
 
     def start_autopilots(self) -> None:
         """One real autopilot SITL instance per vehicle (module docstring), registered as a child; waits
