@@ -34,7 +34,11 @@ class ChildError(RuntimeError):
 
 
 def die_with_parent() -> None:
-    """Ask the kernel to SIGTERM this process when its parent dies (runs in the child before exec)."""
+    """Ask the kernel to SIGTERM this process when its parent dies, and give SIGINT its default action
+    back (runs in the child before exec).  In a session of its own the child hears no terminal's Ctrl-C:
+    a SIGINT is its starter's to send, and must not be lost because the starter was itself a shell's
+    background job (which ignores SIGINT and passes that on)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
     with contextlib.suppress(OSError):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 

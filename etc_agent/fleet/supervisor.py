@@ -20,9 +20,9 @@ Run folder::
 
 Start-up overlaps on the machine's cores: the gate boots while the launcher loads the kernels, the
 vehicles while the gate finishes, and each agent starts as soon as its vehicle listens (the later
-vehicles still booting).  Every child is started in its own process group with a parent-death signal, ended by pid with SIGTERM
-(then SIGKILL after a grace period) when the mission ends, when a child crashes, or on Ctrl-C / SIGTERM
-(the summary then records ``interrupted``).
+vehicles still booting).  Every child is started in its own process group with a parent-death
+signal, ended by pid with SIGTERM (then SIGKILL after a grace period) when the mission ends, when a
+child crashes, or on Ctrl-C / SIGTERM (the summary then records ``interrupted``).
 
 Vehicles (``vehicles``): ``bundled`` starts one ``sitl-vehicle`` per vehicle (at its ground point, as
 below); ``external`` flies the URLs

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from etc_agent.fleet.child import cpu_seconds
+from etc_agent.fleet.child import cpu_seconds, die_with_parent
 from etc_agent.fleet.supervisor import last_tick
 from etc_agent.lab.sitl import sitl_process
 from etc_agent.lab.tcp_proxy import TcpProxy
@@ -46,7 +46,13 @@ def launcher(out: Path, scenario: Path, *extra: str, speedup: float = SPEEDUP, f
     ``figures``."""
     cmd = [sys.executable, "-m", "etc_agent.fleet.cli", "run", str(scenario), "--speedup", repr(speedup)]
     cmd += ["--out", str(out), *([] if figures else ["--no-figures"]), "--quiet", *extra]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        preexec_fn=die_with_parent,
+        start_new_session=True,
+    )
     try:
         yield proc
     finally:
