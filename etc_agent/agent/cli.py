@@ -63,10 +63,12 @@ import contextlib
 import json
 import logging
 import math
+import os
 import signal
 import sys
 import time
 from pathlib import Path
+from typing import NoReturn
 
 import numpy as np
 import zenoh
@@ -760,5 +762,18 @@ def _join(peer: PeerLink):
         peer.__exit__(None, None, None)
 
 
+def run() -> NoReturn:
+    """The ``etc-agent`` command: :func:`main`, then out at once.  Everything is closed when ``main``
+    returns (the vehicle link, the zenoh session, the log), so the interpreter's teardown, finalizing
+    every module and object (numba's and llvmlite's, pymavlink's dialects), has nothing to do but cost
+    0.2-0.4 CPU s, which five agents ending together on two cores turn into a second of every run."""
+    code = main()
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
