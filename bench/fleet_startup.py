@@ -24,6 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from etc_agent.lab.faults import gone  # noqa: E402
+
 #: Phase names in the order they happen, with what marks each in the run folder.
 PHASES = (
     ("gate listening", "READY in the gate's log"),
@@ -31,7 +33,7 @@ PHASES = (
     ("agents ready", "'ready; waiting' in every agent's log"),
     ("start announced", "the epoch file written"),
     ("mission start", "the announced epoch"),
-    ("agents gone", "every agent's pid ended"),
+    ("agents gone", "every agent's pid gone (reaped)"),
     ("launcher exited", "etc-fleet's exit"),
 )
 
@@ -42,14 +44,6 @@ bench = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(bench)
 print(json.dumps(bench.phases(SPEEDUP)))
 """
-
-
-def _ended(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return True
-    return state == "Z"
 
 
 def _logs_with(logs: Path, prefix: str, text: str, n: int) -> bool:
@@ -90,7 +84,7 @@ def phases(speedup: float) -> dict:
                 except (ValueError, KeyError):
                     pids = {}
             agents = [pid for name, pid in pids.items() if name.startswith("agent_")]
-            if "agents gone" not in seen and len(agents) == n and all(_ended(p) for p in agents):
+            if "agents gone" not in seen and len(agents) == n and all(gone(p) for p in agents):
                 seen["agents gone"] = now
             time.sleep(0.02)
         seen["launcher exited"] = time.time() - t0
