@@ -762,12 +762,13 @@ def _join(peer: PeerLink):
         peer.__exit__(None, None, None)
 
 
-def run() -> NoReturn:
-    """The ``etc-agent`` command: :func:`main`, then out at once.  Everything is closed when ``main``
-    returns (the vehicle link, the zenoh session, the log), so the interpreter's teardown, finalizing
-    every module and object (numba's and llvmlite's, pymavlink's dialects), has nothing to do but cost
-    0.2-0.4 CPU s, which five agents ending together on two cores turn into a second of every run."""
-    code = main()
+def run(argv: list[str] | None = None) -> NoReturn:
+    """The ``etc-agent`` command (``argv``: its arguments, else the command line's): :func:`main`, then
+    out at once.  Everything is closed when ``main`` returns (the vehicle link, the zenoh session, the
+    log), so the interpreter's teardown, finalizing every module and object (numba's and llvmlite's,
+    pymavlink's dialects), has nothing to do but cost 0.2-0.4 CPU s, which five agents ending together
+    on two cores turn into a second of every run."""
+    code = main(argv)
     logging.shutdown()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):

@@ -3,9 +3,9 @@
 One way for all of them:
 
 * :func:`start_child` starts a command in its own process group (so ending it ends what it started), with
-  stdin closed, stdout and stderr into one log file (appended for a restarted child: ``log_offset`` is
-  where this life's output begins), and a parent-death signal (:func:`die_with_parent`): a launcher that
-  is killed takes its children with it.
+  stdin closed (or a pipe, ``stdin_pipe``, for a child that takes orders), stdout and stderr into one
+  log file (appended for a restarted child: ``log_offset`` is where this life's output begins), and a
+  parent-death signal (:func:`die_with_parent`): a launcher that is killed takes its children with it.
 * The READY handshake: a server child (``etc-gate``, ``sitl-vehicle``) prints one line ``READY <where>``
   once it listens; :meth:`Child.wait_line` waits for it and returns ``<where>``, or raises
   :class:`ChildError` with the child's last lines if it exits first or stays silent too long.
@@ -102,6 +102,7 @@ def start_child(
     env: Mapping[str, str] | None = None,
     cwd: Path | None = None,
     life: int = 1,
+    stdin_pipe: bool = False,
 ) -> Child:
     """Start ``cmd`` as described in the module docstring; does not wait for it."""
     log.parent.mkdir(parents=True, exist_ok=True)
@@ -111,7 +112,7 @@ def start_child(
             list(cmd),
             stdout=f,
             stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE if stdin_pipe else subprocess.DEVNULL,
             env=None if env is None else dict(env),
             cwd=cwd,
             preexec_fn=die_with_parent,

@@ -36,8 +36,10 @@ run.json records each one's kind, instance, folder, URL and pid.
 
 Supervision (``restart_agents`` / ``restart_gate``): an agent that dies during the mission is started
 again with the same arguments plus ``--rejoin`` (it resumes from its vehicle's state and appends to the
-same logs); a gate that dies is started again on the same endpoint (agents, being zenoh clients,
-reconnect; it takes the mission clock from the launcher's FleetMonitor, which answers mission queries).
+same logs), by a warm spare booted during the run-up (:mod:`etc_agent.fleet.spare`: its vehicle must
+not reach its guided-mode timeout first), cold when there is none; a gate that dies is started again
+on the same endpoint (agents, being zenoh clients, reconnect; it takes the mission clock from the
+launcher's FleetMonitor, which answers mission queries).
 Each crash and restart is recorded in ``summary.json`` (``restarts``) and every pid of every life in
 ``run.json``.  A gate's counters of an earlier life are kept in ``gate/status_life<k>.json`` and added up.
 
@@ -74,6 +76,7 @@ from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet import autopilot_sitl
 from etc_agent.fleet.child import Child, ChildError, start_child, stop_children
 from etc_agent.fleet.inprocess import run_inprocess, sitl_vehicles
+from etc_agent.fleet.spare import AGENT_MODULE, Spare
 from etc_agent.fleet.warm import warm_kernels
 from etc_agent.records.acl_log import refusals
 from etc_agent.records.agent_log import AgentLog, read_agent_log, read_last_tick, record_to_json
@@ -203,6 +206,7 @@ class Fleet:
         self.secret = FleetSecret.load(opts.fleet_key_file)  # KeyFileError before anything starts
         self.tls: dict[str, TlsFiles] = {}  # secure: each process's TLS files by common name
         self.signing_keys: dict[int, Path] = {}  # secure: each bundled vehicle's MAVLink signing key
+        self.spare = Spare(self.scenario_path, self.out / "logs")  # supervision: a restart takes it
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.opts.speedup
@@ -231,7 +235,9 @@ class Fleet:
                 os.replace(status, self.out / "gate" / f"status_life{c.life}.json")
         old_name = c.name
         c.name = f"{old_name}~{c.life}"
-        new = self.start(old_name, argv, life=c.life + 1)
+        new = self.restart_agent(old_name, argv, c.life + 1) if is_agent else None
+        if new is None:
+            new = self.start(old_name, argv, life=c.life + 1)
         self.restarts.append(
             {"process": old_name, "t": now, "pid": c.pid, "code": code, "new_pid": new.pid, "life": new.life}
         )
@@ -247,6 +253,13 @@ class Fleet:
             self.wait_line(new, "READY", 30.0)
         self.write_run_json()
         return True
+
+    def restart_agent(self, name: str, argv: list[str], life: int) -> Child | None:
+        """The warm spare made agent ``name``'s next life (:mod:`etc_agent.fleet.spare`); None without one."""
+        child = self.spare.take(name, argv, self.out / "logs" / f"{name}.log", life, 30.0)
+        if child is not None:
+            self.children.append(child)
+        return child
 
     @staticmethod
     def wait_line(child: Child, prefix: str, timeout_wall: float) -> str:
@@ -271,6 +284,7 @@ class Fleet:
             self.failures.append(f"{c.name} (pid {c.pid}) exited with code {code}: {c.tail()}")
 
     def stop_all(self, grace_wall: float = 5.0) -> None:
+        self.spare.stop(grace_wall)
         stop_children(self.children, grace_wall)
         for sp in self.autopilots.values():  # once ended: PX4's socket file, the instance locks
             autopilot_sitl.cleanup(sp)
@@ -391,7 +405,7 @@ class Fleet:
             tls=self.tls.get(agent_name(vid)),
             log_level=o.log_level,
         )
-        self.start(f"agent_{vid}", ["-m", "etc_agent.agent.cli", *agent.argv()])
+        self.start(f"agent_{vid}", [*AGENT_MODULE, *agent.argv()])
 
     def start_autopilots(self) -> None:
         """One real autopilot SITL instance per vehicle (module docstring), registered as a child; waits
@@ -540,6 +554,8 @@ class Fleet:
                         f"vehicles {list(missing)} not ready after {o.ready_timeout:.0f} mission s "
                         f"(see {self.out / 'logs'})"
                     )
+            if o.restart_agents:
+                self.spare.tend()  # boots during the run-up
             runup = max(AgentCore(sc, vid).runup.duration for vid in sc.ids)
             epoch = time.time() + self.wall(runup + 1.0) + 0.3
             m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f, sent=time.time())
@@ -556,6 +572,8 @@ class Fleet:
             while any(c.proc.poll() is None for c in self.children if c.name in names):
                 time.sleep(0.05)
                 self.check_children(clock.now(), done_ok=names)
+                if o.restart_agents and clock.now() < sc.t_f:
+                    self.spare.tend()
                 if self.failures:
                     reason = "; ".join(self.failures)[:200]  # the announcement carries at most 200
                     mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))
