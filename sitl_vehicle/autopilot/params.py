@@ -147,6 +147,7 @@ class Limits:
     default_takeoff_alt: float  # takeoff altitude when the command leaves it out (PX4 MIS_TAKEOFF_ALT)
     rtl_alt: float  # minimum return altitude, m
     offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
+    hold_lead_s: float = 0.0  # PX4: a hold entered at speed v holds v times this ahead (1 / MPC_XY_P)
 
 
 def px4_mc_params(table: ParamTable) -> Px4McParams:
@@ -284,6 +285,7 @@ class ParamTable:
                 default_takeoff_alt=g("MIS_TAKEOFF_ALT"),
                 rtl_alt=30.0,
                 offboard_loss_action=int(g("COM_OBL_RC_ACT")),
+                hold_lead_s=1.0 / g("MPC_XY_P") if g("MPC_XY_P") > 0.0 else 0.0,
             )
         return Limits(
             guided_timeout_s=g("GUID_TIMEOUT"),

@@ -29,7 +29,8 @@ Rules implemented (ArduCopter 4.x behaviour unless marked PX4):
   velocity/acceleration target brakes and holds.
 * PX4 OFFBOARD: the switch is refused unless the offboard signal is present (a setpoint within the last
   ``OFFBOARD_SIGNAL_S`` = 0.5 s, i.e. at least 2 Hz); in OFFBOARD, once no setpoint came for COM_OF_LOSS_T
-  seconds the failsafe switches to AUTO.LOITER (COM_OBL_RC_ACT 3: RTL, 4: LAND) with a STATUSTEXT.
+  seconds the failsafe switches to AUTO.LOITER (COM_OBL_RC_ACT 3: RTL, 4: LAND) with a STATUSTEXT.  A PX4
+  hold entered at speed ``v`` holds ``v / MPC_XY_P`` ahead (``Autopilot._stopping_point``).
 * LAND descends at WPNAV_SPEED_DN above 10 m and LAND_SPEED below (PX4 MPC_LAND_SPEED); RTL returns at
   the current altitude (at least RTL_ALT) at WPNAV_SPEED and then lands.
 """
@@ -351,6 +352,8 @@ class Autopilot:
         self._ramp = None
         self._takeoff = False
         self._setpoint = None
+        if mode is Mode.HOLD:
+            self._setpoint = self._stopping_point(s)
         if mode is Mode.GUIDED and not self.personality.is_px4:
             self._target = None  # ArduCopter GUIDED starts by holding; PX4 OFFBOARD uses the stream
         if mode is Mode.LAND:
@@ -584,6 +587,19 @@ class Autopilot:
                     tg.vel = tg.acc = None
                     tg.yaw_rate = None
                     self._target_seq += 1
+
+    def _stopping_point(self, s: VehicleState) -> Setpoint | None:
+        """PX4's hold entered while flying: held ``v / MPC_XY_P`` ahead of the vehicle at the height of
+        the switch, where the position loop asks the speed the vehicle has, so that the switch leaves the
+        velocity demand as it was and the speed then decays as ``exp(-MPC_XY_P t)`` (PX4 SIH after the
+        offboard-loss failsafe at 5.4 m/s: 0.81-0.85 of the speed left every 0.2 s down to 0.5 m/s, the
+        distance flown meanwhile about 5.8 m).  None (ArduCopter, or on the ground): the vehicle
+        brakes to a point of its own."""
+        lead = self.params.limits().hold_lead_s
+        if not (self.flying and lead > 0.0):
+            return None
+        ahead = np.array([s.velocity[0], s.velocity[1], 0.0]) * lead
+        return Setpoint(pos=s.position + ahead, vel=np.zeros(3), acc=np.zeros(3), yaw=s.yaw)
 
     def _guidance(self, t: float, s: VehicleState) -> Setpoint | None:
         """The setpoint of the current mode now (None: keep the last output, or hold)."""

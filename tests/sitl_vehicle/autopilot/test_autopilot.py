@@ -327,6 +327,29 @@ def test_px4_offboard_needs_a_setpoint_stream_and_fails_safe_when_it_stops():
     assert any(t.startswith("Failsafe: offboard signal lost") for t in sim.texts())
 
 
+def test_px4_hold_entered_at_speed_holds_where_the_position_loop_asks_that_speed():
+    sim = Sim("px4", home_alt=488.0)
+    sim.run(1.1)
+    sim.cmd(ARM_DISARM, 1)
+    sim.cmd(TAKEOFF, 0, 0, 0, 0, math.nan, math.nan, math.nan)
+    sim.run(6.0)
+    for i in range(200):  # 4 s at 50 Hz, 5 m/s north
+        sim.target(POS_VEL_ACC, (5.0 * i * DT, 0.0, -2.5), (5.0, 0.0, 0.0))
+        if i == 20:
+            assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 6, 0) == ACCEPTED
+        sim.run(DT)
+    while sim.ap.mode is Mode.GUIDED:  # until the offboard loss switches to hold
+        before = sim.stack.state()
+        sim.stack.step(DT)
+    assert sim.ap.mode is Mode.HOLD and before.velocity[0] > 3.0
+    lead = 1.0 / sim.params.get("MPC_XY_P")
+    hold = before.position + lead * np.array([before.velocity[0], before.velocity[1], 0.0])
+    assert np.allclose(sim.ap._setpoint.pos, hold) and not sim.ap._setpoint.vel.any()
+    sim.run(12.0)
+    assert np.linalg.norm(sim.pos[:2] - hold[:2]) < 0.3 and abs(sim.pos[2] - before.position[2]) < 0.3
+    assert np.linalg.norm(sim.stack.vehicle.velocity_ned) < 0.1
+
+
 def test_px4_takeoff_altitude_is_amsl_and_land_disarms_after_com_disarm_land():
     sim = Sim("px4", home_alt=488.0)
     sim.run(1.1)
