@@ -14,8 +14,9 @@ the mission announcement and the agent's status report.  Shell only: no coordina
 * Mission: the announcement on ``etc/<fleet>/mission`` is taken by a :class:`network.mission.MissionLatch`
   (first valid start wins); on opening, and every 0.5 s while :meth:`wait_mission` waits, the link also
   queries the key, so an agent (re)started after the announcement still gets it.
-  :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start was taken from a live
-  put (None when it came as a reply to a query), for the clock offset against the announcement's ``sent``.
+  :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start arrived as a live put
+  (None when it came only as a reply to a query), for the clock offset against the announcement's
+  ``sent``; a reply that beats the put of the same announcement leaves the timing to that put.
 * Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
   latest report, so a monitor started later can ask for it.  The peers' reports (a subscriber on
   ``ready/*`` and a query on opening) are kept, latest per peer, in :meth:`peer_statuses` (the pre-start
@@ -33,7 +34,7 @@ from collections.abc import Callable
 
 import zenoh
 
-from network.mission import AgentStatus, MissionAnnouncement, MissionLatch, encode_status
+from network.mission import AgentStatus, MissionAnnouncement, MissionLatch, decode_mission, encode_status
 from network.packet import Packet, SampleFilter, encode
 from network.zenoh_config import ZenohSettings
 from network.zenoh_node import ZenohNode
@@ -165,12 +166,29 @@ class PeerLink(ZenohNode):
 
     def _offer_mission(self, data: bytes, live: bool) -> None:
         """A live put is timed for the clock offset; a reply to a query (the announcement kept by a
-        monitor, possibly sent long ago) is not."""
+        monitor, possibly sent long ago) is not.  A query sent every 0.5 s while waiting may be answered
+        just before the live put of the same announcement arrives: that put (the same start, the same
+        ``sent``) is then the one timed."""
         received = time.time()
         with self._cv:
-            if self.latch.offer(data) == "start" and live:
+            outcome = self.latch.offer(data)
+            timed = outcome == "start" or (outcome == "duplicate" and self._sent_as_taken(data))
+            if live and self.mission_received_at is None and timed:
                 self.mission_received_at = received
             self._cv.notify_all()
+
+    def _sent_as_taken(self, data: bytes) -> bool:
+        """Whether ``data`` (a valid start) carries the ``sent`` of the announcement taken."""
+        return decode_mission(data, fleet=self.fleet).sent == self.latch.current.sent
+
+    def wait_timed_start(self, timeout: float) -> float | None:
+        """:attr:`mission_received_at`, waiting up to ``timeout`` wall s for the live put of a start
+        taken from a reply (None if it does not come)."""
+        deadline = time.monotonic() + timeout
+        with self._cv:
+            while self.mission_received_at is None and (left := deadline - time.monotonic()) > 0:
+                self._cv.wait(left)
+            return self.mission_received_at
 
     def _query_mission(self) -> None:
         self._get(self.keys.mission, self._take_mission_reply)

@@ -8,7 +8,7 @@ import pytest
 
 from etc_agent.agent.peer_link import PeerLink
 from network.fleet_monitor import FleetMonitor
-from network.mission import MissionAnnouncement
+from network.mission import MissionAnnouncement, encode_mission
 from network.packet import Kind, Packet, Sample, SampleFilter, encode
 from network.zenoh_config import ZenohSettings, free_tcp_port, open_session
 
@@ -104,3 +104,18 @@ def test_receive_validates_and_counts(router):
         assert wait_until(lambda: len(seen) == 1)
         sub.undeclare()
         assert b.counts["sent"] == 1
+
+
+def test_a_start_taken_from_a_reply_is_timed_by_its_live_put_that_follows():
+    link = PeerLink("pl", 1, ZenohSettings("client"), SampleFilter(t_f=10.0))
+    m = MissionAnnouncement("pl", time.time() + 5.0, 2.0, 10.0, sent=time.time())
+    key = "etc/pl/mission"
+    link._take_mission_reply(key, encode_mission(m))  # the query answered first
+    assert link.mission() == m and link.mission_received_at is None
+    assert link.wait_timed_start(0.05) is None
+    resent = MissionAnnouncement("pl", m.epoch, 2.0, 10.0, sent=m.sent + 1.0)
+    link._take_live_mission(key, encode_mission(resent))  # the same start sent again later: not timed
+    assert link.mission_received_at is None
+    before = time.time()
+    link._take_live_mission(key, encode_mission(m))  # the put of the announcement taken
+    assert before <= link.wait_timed_start(0.05) <= time.time()
