@@ -108,8 +108,9 @@ def fly_with_crashes(
     killed at mission ``t_agent``, the gate at ``t_gate`` or, if later, once agent 3 has rejoined (a
     restarted agent that is still joining the router when the router dies fails again) (SIGKILL, no
     chance to clean up).  Returns (summary, exit code, launcher output, the kill times).  Speedup 2, not
-    :data:`SPEEDUP`: a restarted agent takes a few wall seconds to start and connect, and the mission must
-    leave it time to rejoin."""
+    :data:`SPEEDUP`: a restarted agent takes a few tenths of a wall second to connect from the launcher's
+    warm spare (and seconds started cold, when the spare is not up yet), and its vehicle must still be at
+    speed when it rejoins (GUID_TIMEOUT, 3 vehicle s, is 0.75 wall s at speedup 4)."""
     extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
     with launcher(out, scenario, *extra, speedup=2.0) as proc:
         ta = wait_mission_t(out, t_agent)
