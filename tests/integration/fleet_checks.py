@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 from etc_agent.records.agent_log import read_agent_log
 from etc_agent.records.gate_log import read_gate_log
 from network.gate.rules import GateEvent
-from network.scenario import Scenario
+from network.scenario import Scenario, load_scenario
 
 
 def deliveries_on_inactive_edges(run: Path, sc: Scenario) -> list[GateEvent]:
@@ -74,8 +74,10 @@ def recording_problems(run: Path, ids: tuple[int, ...]) -> list[str]:
             problems.append(
                 f"vehicle {vid}: {rows[f'/world/events/{vid}']} event rows for {len(samples)} samples"
             )
-    if rows["/world/edges"] <= 3 * rows[f"/world/vehicles/{ids[0]}"]:  # every 0.03 s slot
-        problems.append(f"{rows['/world/edges']} edge rows")
+    sc = load_scenario(run / "scenario.toml")
+    slots = len(sc.schedule.switches_between(0.0, sc.t_f))  # every slot of the mission, however short
+    if rows["/world/edges"] < slots:
+        problems.append(f"{rows['/world/edges']} edge rows for {slots} slots")
     delivered = read_gate_log(run / "gate" / "gate_events.jsonl").counts()["delivered"]
     if not rows["/plots/deliveries"] - 1 == delivered > 0:
         problems.append(f"{rows['/plots/deliveries']} deliveries rows for {delivered} deliveries")

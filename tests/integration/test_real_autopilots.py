@@ -8,6 +8,7 @@ them these tests are skipped, with the reason.
 
 from __future__ import annotations
 
+import json
 import os
 from functools import cache
 from pathlib import Path
@@ -18,6 +19,7 @@ from etc_agent.fleet.inprocess import prescribed_vehicles, run_inprocess
 from etc_agent.lab.faults import fly
 from etc_agent.records.agent_log import read_agent_log
 from network.scenario import load_scenario
+from tests.integration.fleet_checks import recording_problems
 from tests.paths import PAPER
 
 SC = load_scenario(PAPER)
@@ -55,11 +57,25 @@ def periodic_100hz_deliveries() -> int:
 
 
 def fly_kind(kind: str, out: Path) -> dict:
+    """The paper mission on five instances of ``kind``, watched with ``--view`` (the live view and the
+    recording in the real-autopilot mode too)."""
+    view = ("--view", "--view-linger", "0")
     code, text, summary = fly(
-        out, PAPER, "--vehicles", kind, *_autopilot_args(kind), speedup=SPEEDUP[kind], timeout_wall=540
+        out,
+        PAPER,
+        "--vehicles",
+        kind,
+        *_autopilot_args(kind),
+        *view,
+        speedup=SPEEDUP[kind],
+        timeout_wall=540,
+        figures=True,
     )
     assert summary is not None, f"no summary: {text[-2000:]}"
     assert code == 0 and not summary["failures"], (summary["failures"], text[-2000:])
+    assert json.loads((out / "run.json").read_text())["view"]["url"].startswith("http://127.0.0.1:")
+    assert "view feed stopped" not in text, text[-2000:]
+    assert recording_problems(out, SC.ids) == []
     return summary
 
 
