@@ -105,30 +105,37 @@ def own_route(home: Sequence[float], ready_point: np.ndarray) -> list[np.ndarray
     return [h.copy(), np.array([h[0], h[1], r[2]]), r.copy()]
 
 
+def point_segment_distance(x: np.ndarray, a0: np.ndarray, a1: np.ndarray) -> float:
+    """The distance from the point ``x`` to the segment ``a0 a1`` (a point when ``a0 == a1``)."""
+    d = a1 - a0
+    dd = float(d @ d)
+    t = min(max(float((x - a0) @ d) / dd, 0.0), 1.0) if dd > 0.0 else 0.0
+    return float(np.linalg.norm(a0 + d * t - x))
+
+
 def segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
-    """The least distance between the segments ``p0 p1`` and ``q0 q1`` (either may be a point): the
-    closest pair of the two lines' parameters, each clamped to its segment and the other re-solved."""
+    """The least distance between the segments ``p0 p1`` and ``q0 q1`` (either may be a point).  It is
+    reached at an end of one of them (:func:`point_segment_distance`) or, where the two lines' closest
+    pair of parameters lies within both segments, there (with ``d1 = p1 - p0``, ``d2 = q1 - q0``,
+    ``r = p0 - q0``: ``s = (b f - c e) / (a e - b^2)`` and ``t = (a f - b c) / (a e - b^2)``, with
+    ``a = d1.d1``, ``b = d1.d2``, ``c = d1.r``, ``e = d2.d2``, ``f = d2.r``); the least of these
+    candidates, each the distance of a pair of actual points, so that short or nearly parallel segments
+    lose no accuracy."""
+    ends = [
+        point_segment_distance(p0, q0, q1),
+        point_segment_distance(p1, q0, q1),
+        point_segment_distance(q0, p0, p1),
+        point_segment_distance(q1, p0, p1),
+    ]
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
-    eps = 1e-12
-    if a <= eps and e <= eps:
-        return float(np.linalg.norm(r))
-    if a <= eps:
-        s, t = 0.0, min(max(f / e, 0.0), 1.0)
-    else:
-        c = float(d1 @ r)
-        if e <= eps:
-            s, t = min(max(-c / a, 0.0), 1.0), 0.0
-        else:
-            b = float(d1 @ d2)
-            den = a * e - b * b
-            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > eps else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                s, t = min(max(-c / a, 0.0), 1.0), 0.0
-            elif t > 1.0:
-                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
-    return float(np.linalg.norm(p0 + d1 * s - (q0 + d2 * t)))
+    a, b, e = float(d1 @ d1), float(d1 @ d2), float(d2 @ d2)
+    den = a * e - b * b
+    if den > 0.0:
+        c, f = float(d1 @ r), float(d2 @ r)
+        s, t = (b * f - c * e) / den, (a * f - b * c) / den
+        if 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0:
+            ends.append(float(np.linalg.norm(p0 + d1 * s - (q0 + d2 * t))))
+    return min(ends)
 
 
 def route_distance(a: Sequence[np.ndarray], b: Sequence[np.ndarray]) -> float:

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from etc_agent.coordination.agent_core import AgentCore
@@ -105,6 +105,7 @@ coord = st.floats(-20, 20)
 
 @settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(coord, coord, coord), min_size=4, max_size=4))
+@example([(0.0, 0.0, 1.192092896e-07), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)])  # a short segment
 def test_segment_distance_is_the_closest_approach(pts):
     p0, p1, q0, q1 = (np.array(p) for p in pts)
     d = segment_distance(p0, p1, q0, q1)
