@@ -519,7 +519,8 @@ class Agent:
             veh.send_setpoint(ready_ned)
             self.log_pre(veh)
             if m is not None:
-                self.check_clock(m, peer.wait_timed_start(0.2))  # its live put, if a reply came first
+                received = peer.wait_timed_start(0.2) if m.sent is not None else None  # the live put
+                self.check_clock(m, received)
                 if abs(m.speedup - self.args.speedup) > 1e-9:
                     raise AgentError(
                         f"the fleet announced speedup {m.speedup}, this agent runs {self.args.speedup}"

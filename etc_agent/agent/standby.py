@@ -14,8 +14,8 @@ Protocol, on the spare's stdin and stdout:
    ``etc-agent`` reads) and the log file its output appends to from then on;
 3. it becomes that agent (:func:`etc_agent.agent.cli.run`, exit code and all).
 
-End of stdin before a line (the launcher ended, or needs no spare): exit 0.  A line that is not such an
-object: a message on stderr and exit 2.
+End of stdin or an empty line (the launcher ended, or needs no spare): exit 0.  A line that is not such an
+object: a message on stderr (the spare's own log) and exit 2.
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def main() -> NoReturn:
         print(f"etc-agent-standby: {exc}", file=sys.stderr)
         sys.exit(2)
     print("READY standby", flush=True)
-    line = sys.stdin.readline()
+    line = sys.stdin.buffer.readline().decode(errors="replace")
     if not line.strip():
         sys.exit(0)
     try:

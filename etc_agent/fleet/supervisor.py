@@ -97,6 +97,8 @@ EPOCH_FILE = "epoch"  # the announced epoch, for the bundled SITL vehicles (sitl
 
 
 log = logging.getLogger(__name__)
+#: Wall s a restart waits for a warm spare still booting (its boot was under way; a cold start is slower).
+SPARE_READY_WALL_S = 5.0
 
 
 class FleetError(RuntimeError):
@@ -256,7 +258,7 @@ class Fleet:
 
     def restart_agent(self, name: str, argv: list[str], life: int) -> Child | None:
         """The warm spare made agent ``name``'s next life (:mod:`etc_agent.fleet.spare`); None without one."""
-        child = self.spare.take(name, argv, self.out / "logs" / f"{name}.log", life, 30.0)
+        child = self.spare.take(name, argv, self.out / "logs" / f"{name}.log", life, SPARE_READY_WALL_S)
         if child is not None:
             self.children.append(child)
         return child
@@ -523,6 +525,7 @@ class Fleet:
                 for vid, sp in sorted(self.autopilots.items())
             ],
             "pids": {c.name: c.pid for c in self.children},
+            "spare_pids": self.spare.pids,  # supervision's warm spares (a taken one is an agent's pid too)
             "launcher_pid": os.getpid(),
             **self.opts.run_info,
         }
@@ -554,8 +557,8 @@ class Fleet:
                         f"vehicles {list(missing)} not ready after {o.ready_timeout:.0f} mission s "
                         f"(see {self.out / 'logs'})"
                     )
-            if o.restart_agents:
-                self.spare.tend()  # boots during the run-up
+            if o.restart_agents and self.spare.tend():  # boots during the run-up
+                self.write_run_json()
             runup = max(AgentCore(sc, vid).runup.duration for vid in sc.ids)
             epoch = time.time() + self.wall(runup + 1.0) + 0.3
             m = MissionAnnouncement(sc.fleet, epoch, o.speedup, sc.t_f, sent=time.time())
@@ -572,8 +575,8 @@ class Fleet:
             while any(c.proc.poll() is None for c in self.children if c.name in names):
                 time.sleep(0.05)
                 self.check_children(clock.now(), done_ok=names)
-                if o.restart_agents and clock.now() < sc.t_f:
-                    self.spare.tend()
+                if o.restart_agents and clock.now() < sc.t_f and self.spare.tend():
+                    self.write_run_json()
                 if self.failures:
                     reason = "; ".join(self.failures)[:200]  # the announcement carries at most 200
                     mon.announce(replace(m, kind="abort", reason=reason, sent=time.time()))

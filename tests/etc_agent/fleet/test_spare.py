@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from etc_agent.fleet.spare import AGENT_MODULE, Spare
+from etc_agent.fleet.spare import AGENT_MODULE, MAX_FAILED_BOOTS, Spare
 from tests.paths import PAPER
 
 UNKNOWN_VEHICLE = [*AGENT_MODULE, "--scenario", str(PAPER), "--id", "99"]
@@ -52,8 +52,9 @@ def test_a_spare_leaves_quietly_at_the_end_of_its_orders_and_refuses_a_bad_one(s
     quiet.wait_line("READY", 60.0)
     quiet.proc.stdin.close()
     assert quiet.proc.wait(30) == 0
+    assert not spare.tend() and spare.failed == 1  # counted; the next waits out the delay
     spare.due = 0.0
-    spare.tend()
+    assert spare.tend()
     bad = spare.child
     bad.wait_line("READY", 60.0)
     bad.proc.stdin.write(b'{"argv": "etc-agent", "log": "x"}\n')
@@ -65,3 +66,17 @@ def test_a_spare_leaves_quietly_at_the_end_of_its_orders_and_refuses_a_bad_one(s
 def test_only_an_agents_arguments_are_handed_over(spare, tmp_path):
     with pytest.raises(ValueError, match="not an agent's arguments"):
         spare.take("gate", ["-m", "network.gate.cli"], tmp_path / "gate.log", 2, 5.0)
+
+
+def test_spares_that_die_booting_are_not_started_for_ever(tmp_path):
+    spare = Spare(tmp_path / "no-such-scenario.toml", tmp_path / "logs", delay_wall=0.0)
+    try:
+        while spare.failed < MAX_FAILED_BOOTS:
+            spare.tend()
+            if spare.child is not None:
+                assert spare.child.proc.wait(60) == 2  # the scenario is missing
+                assert "no-such-scenario" in spare.child.output()
+        assert not spare.tend() and spare.child is None
+        assert spare.started == MAX_FAILED_BOOTS == len(spare.pids)
+    finally:
+        spare.stop(1.0)
