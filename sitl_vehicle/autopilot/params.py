@@ -85,6 +85,10 @@ def _ardupilot(sysid: int) -> dict[str, Param]:
     }
 
 
+#: The longest lead of PX4's hold point (s of the speed at the switch): 1 / MPC_XY_P for MPC_XY_P >= 0.5, so
+#: that a weak position gain does not put the hold point hundreds of metres ahead.
+MAX_HOLD_LEAD_S = 2.0
+
 #: PX4 SITL's offboard-loss time per unit of simulation speed: its start-up sets COM_OF_LOSS_T to
 #: 0.5 s times the speed factor, half a wall second whatever the speedup.
 PX4_SITL_OF_LOSS_WALL_S = 0.5
@@ -147,7 +151,7 @@ class Limits:
     default_takeoff_alt: float  # takeoff altitude when the command leaves it out (PX4 MIS_TAKEOFF_ALT)
     rtl_alt: float  # minimum return altitude, m
     offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
-    hold_lead_s: float = 0.0  # PX4: a hold entered at speed v holds v times this ahead (1 / MPC_XY_P)
+    hold_lead_s: float = 0.0  # PX4: a hold entered at speed v holds v times this ahead (1 / MPC_XY_P, capped)
 
 
 def px4_mc_params(table: ParamTable) -> Px4McParams:
@@ -285,7 +289,7 @@ class ParamTable:
                 default_takeoff_alt=g("MIS_TAKEOFF_ALT"),
                 rtl_alt=30.0,
                 offboard_loss_action=int(g("COM_OBL_RC_ACT")),
-                hold_lead_s=1.0 / g("MPC_XY_P") if g("MPC_XY_P") > 0.0 else 0.0,
+                hold_lead_s=min(1.0 / g("MPC_XY_P"), MAX_HOLD_LEAD_S) if g("MPC_XY_P") > 0.0 else 0.0,
             )
         return Limits(
             guided_timeout_s=g("GUID_TIMEOUT"),

@@ -593,8 +593,8 @@ class Autopilot:
         the switch, where the position loop asks the speed the vehicle has, so that the switch leaves the
         velocity demand as it was and the speed then decays as ``exp(-MPC_XY_P t)`` (PX4 SIH after the
         offboard-loss failsafe at 5.4 m/s: 0.81-0.85 of the speed left every 0.2 s down to 0.5 m/s, the
-        distance flown meanwhile about 5.8 m).  None (ArduCopter, or on the ground): the vehicle
-        brakes to a point of its own."""
+        distance flown meanwhile about 5.8 m); the lead is capped (``params.MAX_HOLD_LEAD_S``).  None
+        (ArduCopter, MPC_XY_P 0, or on the ground): the vehicle brakes to a point of its own."""
         lead = self.params.limits().hold_lead_s
         if not (self.flying and lead > 0.0):
             return None
