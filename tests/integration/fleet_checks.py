@@ -12,6 +12,7 @@ from rerun.chunk import RrdReader
 
 from etc_agent.records.agent_log import read_agent_log
 from etc_agent.records.gate_log import read_gate_log
+from etc_agent.records.recording import FRAME_S
 from network.gate.rules import GateEvent
 from network.scenario import Scenario, load_scenario
 
@@ -75,9 +76,14 @@ def recording_problems(run: Path, ids: tuple[int, ...]) -> list[str]:
                 f"vehicle {vid}: {rows[f'/world/events/{vid}']} event rows for {len(samples)} samples"
             )
     sc = load_scenario(run / "scenario.toml")
-    slots = len(sc.schedule.switches_between(0.0, sc.t_f))  # every slot of the mission, however short
-    if rows["/world/edges"] < slots:
-        problems.append(f"{rows['/world/edges']} edge rows for {slots} slots")
+    # a row at every frame of the mission and at every switch of its schedule between two frames,
+    # however short its slot (a switch at a frame's instant is that frame's row)
+    between = [
+        x for x in sc.schedule.switches_between(0.0, sc.t_f) if abs(x / FRAME_S - round(x / FRAME_S)) > 1e-6
+    ]
+    need = int(sc.t_f / FRAME_S + 1e-6) + len(between)
+    if rows["/world/edges"] < need:
+        problems.append(f"{rows['/world/edges']} edge rows, {need} needed")
     delivered = read_gate_log(run / "gate" / "gate_events.jsonl").counts()["delivered"]
     if not rows["/plots/deliveries"] - 1 == delivered > 0:
         problems.append(f"{rows['/plots/deliveries']} deliveries rows for {delivered} deliveries")
