@@ -21,6 +21,9 @@ from tests.paths import PAPER
 
 pytestmark = pytest.mark.integration
 SERVED = "(served"
+#: A small laptop's browser window: Chromium renders the 3-D view in software here, and a screenshot's
+#: cost grows with its pixels (1600 x 1000 took 3-4 s a shot, this 1-1.5 s).
+WINDOW = (1000, 640)
 
 
 def etc_fleet(name: str, args: list[str], log: Path) -> Child:
@@ -73,7 +76,7 @@ def viewed(tmp_path_factory):
 def test_the_view_shows_the_mission_at_two_times(viewed):
     out, view, _ = viewed
     assert json.loads((out / "summary.json").read_text())["failures"] == []
-    with Browser(chromium_or_skip()) as b:
+    with Browser(chromium_or_skip(), *WINDOW) as b:
         b.open(view["url"])
         b.wait_for("typeof window._handle === 'object'")
         shots = []

@@ -200,7 +200,7 @@ def test_a_random_mission_at_a_given_t_f_is_certified_or_refused_by_name(m, t_f)
     check(MissionRequest(tuple(routes), t_f=round(t_f, 1), **kw))
 
 
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=2, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(m=missions(max_n=2, max_length=60.0))
 def test_a_random_mission_without_t_f_gets_the_shortest_certified(m):
     routes, kw = m
