@@ -6,14 +6,15 @@ fleet's certificates (:mod:`network.tls`), so the rules bind a process's identit
 to its keys (:mod:`network.keys`, ``K = etc/<fleet>``):
 
 =============  ===========================================================================================
-agent i        puts ``K/tx/i`` (its samples) and ``K/ready/i`` (its status; it answers queries on it),
-               declares the liveliness token ``K/alive/i``; hears ``K/rx/i`` (its deliveries), the
-               mission ``K/mission`` (subscribes, queries) and its peers' status ``K/ready/*`` (the
-               take-off order of vehicles that share a home reads them)
-gate           hears ``K/tx/*`` and the mission, puts ``K/rx/*`` (the rules for a gate that joins a router
-               as one of its sessions; the gate that *is* the router is not filtered by itself)
-monitor        (the launcher, the operator) hears ``K/alive/*`` and ``K/ready/*`` (subscribes, queries),
-               puts the mission and answers queries on it
+agent i        puts ``K/tx/i`` (its samples), ``K/ready/i`` (its status; it answers queries on it) and
+               ``K/log/i`` (its log lines), declares the liveliness token ``K/alive/i``; hears ``K/rx/i``
+               (its deliveries), the mission ``K/mission`` (subscribes, queries) and its peers' status
+               ``K/ready/*`` (the take-off order of vehicles that share a home reads them)
+gate           hears ``K/tx/*`` and the mission, puts ``K/rx/*`` and ``K/log/gate`` (the rules for a gate
+               that joins a router as one of its sessions; the gate that *is* the router is not filtered
+               by itself)
+monitor        (the launcher, the operator) hears ``K/alive/*``, ``K/ready/*`` (subscribes, queries) and
+               ``K/log/*`` (the fleet's log lines), puts the mission and answers queries on it
 =============  ===========================================================================================
 
 Every member is also told of the others' subscribers and queryables in ``K/**`` (declarations, on the way
@@ -32,7 +33,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from network.keys import FleetKeys
+from network.keys import GATE_LOG, FleetKeys
 from network.tls import GATE, MONITOR, agent_name
 
 #: The zenoh log filter a router with these rules runs with: its access-control decisions (each refusal
@@ -76,14 +77,14 @@ def fleet_access_control(fleet: str, ids: Iterable[int]) -> dict:
     for i in ids:
         n = agent_name(i)
         members[n] = [
-            *_speaks(n, [k.tx(i), k.ready(i)]),
+            *_speaks(n, [k.tx(i), k.ready(i), k.log(i)]),
             *_answers(n, [k.ready(i)], [k.ready("*")]),
             _rule(f"{n} alive", ["liveliness_token"], _IN, [k.alive(i)]),
             *_hears(n, [k.rx(i), k.mission, k.ready("*")]),
         ]
-    members[GATE] = [*_hears(GATE, [k.tx("*"), k.mission]), *_speaks(GATE, [k.rx("*")])]
+    members[GATE] = [*_hears(GATE, [k.tx("*"), k.mission]), *_speaks(GATE, [k.rx("*"), k.log(GATE_LOG)])]
     members[MONITOR] = [
-        *_hears(MONITOR, [k.ready("*")]),
+        *_hears(MONITOR, [k.ready("*"), k.log("*")]),
         _rule(
             f"{MONITOR} liveliness",
             ["declare_liveliness_subscriber", "liveliness_query"],

@@ -5,6 +5,7 @@
 * Status reports on ``etc/<fleet>/ready/<id>``, validated (:func:`network.mission.decode_status`, the id
   must match the key); on opening and every 0.5 s in :meth:`FleetMonitor.wait_for` the monitor also
   queries ``ready/*`` for reports published before it started.  Bad ones are counted, never raised.
+* :meth:`FleetMonitor.follow_logs`: the fleet's log batches (``etc/<fleet>/log/*``) to a callback.
 * :meth:`FleetMonitor.announce` publishes a mission announcement on ``etc/<fleet>/mission`` and from then
   on answers queries on that key with it (for processes that start or restart later).
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import zenoh
 
@@ -45,6 +46,18 @@ class FleetMonitor(ZenohNode):
             s.declare_queryable(self.keys.mission, self._answers(self.keys.mission, self._announced))
         )
         self._query_status()
+
+    def follow_logs(self, take: Callable[[str, bytes], None]) -> None:
+        """From now on hand every log batch on ``etc/<fleet>/log/<name>`` (:mod:`network.log_stream`) to
+        ``take(name, data)`` on zenoh's thread (``name``: what follows ``log/``; the caller validates)."""
+        if self._session is None:
+            raise RuntimeError("FleetMonitor is not open")
+        prefix = self.keys.log("")
+        self._entities.append(
+            self._session.declare_subscriber(
+                self.keys.log("*"), self._puts(lambda key, data: take(key[len(prefix) :], data))
+            )
+        )
 
     @property
     def counts(self) -> Counter:

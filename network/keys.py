@@ -1,13 +1,17 @@
 """The zenoh key layout of a fleet (docs/reference/wire.md), in one place.
 
 ``etc/<fleet>/tx/<id>`` agent to gate, ``etc/<fleet>/rx/<id>`` gate to agent, ``etc/<fleet>/alive/<id>``
-liveliness tokens, ``etc/<fleet>/ready/<id>`` status reports, ``etc/<fleet>/mission`` the announcement.
+liveliness tokens, ``etc/<fleet>/ready/<id>`` status reports, ``etc/<fleet>/mission`` the announcement,
+``etc/<fleet>/log/<id>`` and ``etc/<fleet>/log/gate`` the agents' and the gate's log lines
+(:mod:`network.log_stream`).
 Ids are decimal integers 1..65535 without leading zeros.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+GATE_LOG = "gate"  # the gate's name under ``log/``
 
 
 @dataclass(frozen=True)
@@ -33,6 +37,10 @@ class FleetKeys:
 
     def ready(self, i: int | str) -> str:
         return f"{self.root}/ready/{i}"
+
+    def log(self, i: int | str) -> str:
+        """An agent's log lines (``i`` its id), the gate's (``GATE_LOG``), or ``*`` for all."""
+        return f"{self.root}/log/{i}"
 
 
 def key_id(key: str, prefix: str) -> int | None:

@@ -85,6 +85,28 @@ class ZenohNode:
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
 
+    @staticmethod
+    def _log_publisher(s: zenoh.Session, key: str) -> zenoh.Publisher:
+        """The publisher log batches travel on (:mod:`network.log_stream`): low priority, dropped when
+        congested (a slow follower never holds the mission back)."""
+        return s.declare_publisher(
+            key, priority=zenoh.Priority.DATA_LOW, congestion_control=zenoh.CongestionControl.DROP
+        )
+
+    def _put_log(self, pub: zenoh.Publisher | None, data: bytes) -> None:
+        """Send one log batch: counted ``log_batches``, or ``log_errors`` when the session cannot (the
+        writer's own file has every line)."""
+        try:
+            if pub is None:
+                raise RuntimeError("not open")
+            pub.put(data)
+        except Exception:
+            with self._cv:
+                self.shell_counts["log_errors"] += 1
+            return
+        with self._cv:
+            self.shell_counts["log_batches"] += 1
+
     def _get(self, key: str, take: Callable[[str, bytes], None]) -> None:
         """Query ``key`` (0.5 s timeout); each reply's payload goes to ``take(key, data)``."""
         if self._session is not None:

@@ -696,6 +696,7 @@ def main(argv: list[str] | None = None) -> int:
         with _join(
             PeerLink(sc.fleet, args.id, settings, agent.core.filter, packet_key=packet_key(secret))
         ) as peer:
+            agent.log.stream_to(peer.put_log)  # the log's lines on log/<id> too, for a follower afar
             try:
                 peer.report("starting")
                 link = VehicleLink(args.mavlink, signing_key=signing_key, setup_signing=args.setup_signing)
@@ -709,6 +710,7 @@ def main(argv: list[str] | None = None) -> int:
                 agent.info("stopped by signal")
             ended = True
             agent.end(peer, state, detail)
+            agent.log.stream_to(None)  # the end record's batch goes out while the session is open
             with contextlib.suppress(KeyboardInterrupt, SystemExit):
                 time.sleep(0.2)  # let the report leave before the session closes
     except (AgentError, LinkError) as exc:  # no session: the log has it

@@ -17,6 +17,8 @@ the mission announcement and the agent's status report.  Shell only: no coordina
   :attr:`PeerLink.mission_received_at` is the wall time (``time.time()``) the start arrived as a live put
   (None when it came only as a reply to a query), for the clock offset against the announcement's
   ``sent``; a reply that beats the put of the same announcement leaves the timing to that put.
+* Log: :meth:`put_log` sends a batch of the agent's log lines on ``etc/<fleet>/log/<id>`` (low priority,
+  dropped when congested; :mod:`network.log_stream`), for an operator that follows the fleet from afar.
 * Status: :meth:`report` publishes on ``etc/<fleet>/ready/<id>`` and a queryable on that key answers the
   latest report, so a monitor started later can ask for it.  The peers' reports (a subscriber on
   ``ready/*`` and a query on opening) are kept, latest per peer, in :meth:`peer_statuses` (the pre-start
@@ -68,12 +70,14 @@ class PeerLink(ZenohNode):
         self._status: bytes | None = None
         self._tx: zenoh.Publisher | None = None
         self._ready: zenoh.Publisher | None = None
+        self._log: zenoh.Publisher | None = None
         self.mission_received_at: float | None = None  # wall time the start announcement was taken
 
     # -- lifecycle ----------------------------------------------------------------------------------
     def _declare(self, s: zenoh.Session) -> None:
         self._tx = self._sample_publisher(s, self.keys.tx(self.my_id))
         self._ready = s.declare_publisher(self.keys.ready(self.my_id))
+        self._log = self._log_publisher(s, self.keys.log(self.my_id))
         mine = self.keys.ready(self.my_id)
         self._entities += [
             s.declare_subscriber(self.keys.rx(self.my_id), self._puts(self._take_rx)),
@@ -94,6 +98,10 @@ class PeerLink(ZenohNode):
         with self._cv:
             self.shell_counts["sent"] += 1
 
+    def put_log(self, batch: bytes) -> None:
+        """A batch of the agent's log lines on ``log/<my_id>`` (:mod:`network.log_stream`); never raises."""
+        self._put_log(self._log, batch)
+
     def drain(self) -> list[Packet]:
         """The new, valid samples received since the last call, in arrival order."""
         with self._cv:
@@ -103,7 +111,8 @@ class PeerLink(ZenohNode):
     @property
     def counts(self) -> Counter:
         """sent, received, accepted, duplicate, rejected and rejected_<reason>, queue_overflow,
-        mission_<outcome>, status and rejected_status (the peers' reports), internal_error."""
+        mission_<outcome>, status and rejected_status (the peers' reports), log_batches and log_errors,
+        internal_error."""
         with self._cv:
             c = Counter(self.shell_counts)
             c.update(self.filter.counts)

@@ -46,6 +46,7 @@ from etc_agent.fleet.supervisor import (
     run_fleet,
 )
 from etc_agent.fleet.sweep import add_sweep_commands, run_command
+from etc_agent.fleet.view_flags import add_view_arguments
 from network import diagnostics
 from network.auth import FleetSecret
 from network.cli_args import CliParser, Triple, nonneg, positive
@@ -143,15 +144,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no live progress")
     rep = sub.add_parser("report", help="redraw a run folder's figures from its logs")
     rep.add_argument("dir", type=Path)
-    for sp, what in ((r, "the live 3-D view"), (rep, "a replay of the run")):
-        sp.add_argument("--view", action="store_true", help=f"serve {what} in the browser on 127.0.0.1")
-        sp.add_argument(
-            "--view-linger",
-            type=nonneg,
-            default=None,
-            metavar="S",
-            help="serve it S s after (default: Ctrl-C)",
-        )
+    add_view_arguments(r, "the live 3-D view")
+    add_view_arguments(rep, "a replay of the run")
     add_operator_commands(sub)
     add_sweep_commands(sub)
     ce = sub.add_parser("certs", help="issue a fleet's CA and certificates (gate, monitor, one per agent)")

@@ -2,7 +2,7 @@
 
     etc-fleet status --zenoh EP [--allow-non-loopback] (--scenario FILE | --fleet NAME) [--json]
     etc-fleet start  --zenoh EP [--allow-non-loopback] --scenario FILE [--speedup K] [--lead S]
-                     [--ready-timeout S] [--wait]
+                     [--ready-timeout S] [--wait] [--out DIR] [--view [--view-linger S]]
     (either command: --deploy HOST.toml instead of --zenoh/--scenario/--speedup, see
     etc_agent/fleet/deploy.py;
     --fleet-key-file PATH for a keyed router, else the deployment's security.fleet_key_file;
@@ -22,6 +22,15 @@ lead covers the longest run-up (``wall(runup + 1 s) + 0.3 s`` unless ``--lead`` 
 is the wall time of sending (for the agents' clock offset check), and prints
 ``EPOCH <epoch>``.  It stays connected until the epoch (answering agents that query the announcement), or
 with ``--wait`` until every agent reports arrived, stopped or failed (or is gone): exit 0 if all arrived.
+
+``--out DIR`` (or ``--view``, whose folder is ``runs/<name>-<time>-<pid>`` without ``--out``) follows the
+mission too and keeps it: the logs the agents and the gate send on ``etc/<fleet>/log/*``
+(:mod:`network.log_stream`) are copied into DIR as ``etc-fleet run`` lays out its run folder
+(:class:`etc_agent.fleet.log_mirror.LogMirror`; with the scenario, ``run.json`` of mode ``hosts`` and the
+``epoch``), and once every agent has left (or ``GONE_WAIT_S`` after they are done) DIR gets
+``summary.json``, the figures and ``recording.rrd``.  ``--view`` serves the live view of DIR as
+``etc-fleet run --view`` does (:mod:`etc_agent.fleet.view`), and after the mission until Ctrl-C or
+``--view-linger`` s.
 """
 
 from __future__ import annotations
@@ -38,6 +47,9 @@ import zenoh
 
 from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet.deploy import DeployError, load_deployment, operator_settings
+from etc_agent.fleet.log_mirror import LogMirror
+from etc_agent.fleet.supervisor import default_out, holds_a_run, summarize_run
+from etc_agent.fleet.view_flags import add_view_arguments
 from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
 from network.mission import AgentStatus, MissionAnnouncement
@@ -46,6 +58,8 @@ from network.tls import add_tls_arguments, tls_from_args
 from network.zenoh_config import EndpointError, ZenohSettings
 
 TERMINAL = ("arrived", "stopped", "failed")
+GONE_WAIT_S = 20.0  # wall s, after every agent is done, that the logs are followed until the agents exit
+LAST_BATCH_WALL_S = 0.5  # wall s for the batches sent as the last agent left
 Print = Callable[[str], None]
 
 
@@ -141,6 +155,16 @@ def status(
         return _rows(mon, ids)
 
 
+@dataclass(frozen=True)
+class Follow:
+    """What ``start --wait`` keeps of the mission besides its exit code: the fleet's logs in ``folder``
+    (module docstring), served live in the view when ``view`` (``linger``: as ``--view-linger``)."""
+
+    folder: Path
+    view: bool = False
+    linger: float | None = None
+
+
 def start(
     settings: ZenohSettings,
     sc: Scenario,
@@ -149,11 +173,49 @@ def start(
     ready_timeout_s: float = 10.0,
     wait: bool = False,
     out: Print = print,
+    follow: Follow | None = None,
 ) -> int:
-    """Check readiness, announce the start, follow it (``wait``); returns the exit code (see module doc)."""
+    """Check readiness, announce the start, follow it (``wait``, and ``follow``); returns the exit code
+    (see module doc)."""
+    if follow is None:
+        return _start(settings, sc, speedup, lead_s, ready_timeout_s, wait, out)
+    folder = follow.folder
+    write_run_info(folder, sc, speedup, settings)
+    mirror = LogMirror(folder, sc.ids)
+    live = None
+    code = 1
+    try:
+        if follow.view:
+            from etc_agent.fleet.view import LiveView
+
+            live = LiveView(folder, follow.linger)
+        code = _start(settings, sc, speedup, lead_s, ready_timeout_s, True, out, mirror)
+    finally:
+        mirror.close()
+        if (folder / "epoch").exists():
+            finish_folder(folder, sc, mirror, out, [] if code == 0 else ["not every agent arrived"])
+        if live is not None:
+            if code == 0 or (folder / "epoch").exists():
+                live.hold()
+            live.close()
+    return code
+
+
+def _start(
+    settings: ZenohSettings,
+    sc: Scenario,
+    speedup: float,
+    lead_s: float | None,
+    ready_timeout_s: float,
+    wait: bool,
+    out: Print,
+    mirror: LogMirror | None = None,
+) -> int:
     lead = start_lead(sc, speedup, lead_s)
     ids = sc.ids
     with FleetMonitor(sc.fleet, settings) as mon:
+        if mirror is not None:
+            mon.follow_logs(mirror.take)
         deadline = time.monotonic() + ready_timeout_s
         while True:
             missing = mon.wait_for(ids, "ready", timeout=min(0.5, max(0.0, deadline - time.monotonic())))
@@ -171,6 +233,8 @@ def start(
         epoch = time.time() + lead
         m = MissionAnnouncement(sc.fleet, epoch, speedup, sc.t_f, sent=time.time())
         mon.announce(m)
+        if mirror is not None:
+            (mirror.out / "epoch").write_text(repr(epoch))
         when = time.strftime("%H:%M:%S", time.localtime(epoch)) + f".{int(epoch % 1 * 1000):03d}"
         out(f"EPOCH {epoch:.6f}")
         out(
@@ -180,7 +244,42 @@ def start(
         if not wait:
             time.sleep(max(0.0, epoch - time.time()))
             return 0
-        return _follow(mon, sc, m, out)
+        code = _follow(mon, sc, m, out)
+        if mirror is not None:  # the agents fly on past the arrival: their logs end when they do
+            _wait_gone(mon, ids, time.monotonic() + GONE_WAIT_S)
+        return code
+
+
+def _wait_gone(mon: FleetMonitor, ids: Iterable[int], deadline: float) -> None:
+    while set(ids) & mon.alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(LAST_BATCH_WALL_S)
+
+
+def write_run_info(folder: Path, sc: Scenario, speedup: float, settings: ZenohSettings) -> None:
+    """The run folder of a followed fleet: its scenario and run.json (mode ``hosts``), before any log."""
+    if holds_a_run(folder):
+        raise ValueError(f"{folder} already holds a run: give a new --out")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "scenario.toml").write_text(Path(sc.path).read_text())
+    info = {"mode": "hosts", "fleet": sc.fleet, "speedup": speedup, "zenoh_endpoint": list(settings.connect)}
+    (folder / "run.json").write_text(json.dumps(info, indent=2))
+
+
+def finish_folder(folder: Path, sc: Scenario, mirror: LogMirror, out: Print, failures: list[str]) -> None:
+    """After the mission: summary.json, the figures and recording.rrd, all from the copied logs."""
+    from etc_agent.fleet.recording import write_recording
+    from etc_agent.fleet.report import write_figures
+
+    extra = {"mode": "hosts", "failures": failures, "logs_received": dict(mirror.counts)}
+    summary = summarize_run(folder, sc, extra)
+    for what, write in (("figures", write_figures), ("recording", write_recording)):
+        try:
+            write(folder)
+        except Exception as exc:  # a courtesy: the summary and the logs are the record
+            summary.setdefault("warnings", []).append(f"{what} not written: {exc}")
+            (folder / "summary.json").write_text(json.dumps(summary, indent=2))
+    out(f"run folder {folder}: the fleet's logs, summary.json, figures, recording.rrd")
 
 
 def _follow(mon: FleetMonitor, sc: Scenario, m: MissionAnnouncement, out: Print) -> int:
@@ -231,6 +330,13 @@ def add_operator_commands(sub: argparse._SubParsersAction) -> None:
     sa.add_argument("--lead", type=float, default=None, help="wall s from the announcement to mission t = 0")
     sa.add_argument("--ready-timeout", type=float, default=10.0, help="wall s to wait for every agent ready")
     sa.add_argument("--wait", action="store_true", help="follow the mission until every agent is done")
+    sa.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="keep the fleet's logs here, with summary, figures and recording (implies --wait)",
+    )
+    add_view_arguments(sa, "the live 3-D view", " (implies --wait; its folder: --out, else runs/...)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -274,7 +380,10 @@ def run_operator(args: argparse.Namespace) -> int:
                 + ("" if args.cmd == "start" else " or --fleet NAME")
             )
         if args.cmd == "start":
-            return start(settings, sc, speedup, args.lead, args.ready_timeout, args.wait, _print)
+            follow = None
+            if args.out is not None or args.view:
+                follow = Follow(args.out or default_out(sc), args.view, args.view_linger)
+            return start(settings, sc, speedup, args.lead, args.ready_timeout, args.wait, _print, follow)
         fleet = sc.fleet if sc is not None else args.fleet
         ids = sc.ids if sc is not None else ()
         rows = status(settings, fleet, ids, args.settle)

@@ -182,12 +182,18 @@ def write_deployments(out: Path, sc_path: Path, sc: Scenario, ground_addr: str, 
     return files
 
 
-def fly_across(scenario: Path, out: Path, speedup: float = 2.0, ekf_delay: float = 2.0) -> dict:
+def fly_across(
+    scenario: Path,
+    out: Path,
+    speedup: float = 2.0,
+    ekf_delay: float = 2.0,
+    operator_args: tuple[str, ...] = (),
+) -> dict:
     """The mission of ``scenario`` with the gate and the operator on host ``ground`` and each vehicle
     (``sitl-vehicle`` + ``etc-agent``) on a host of its own, every process started from its host's
-    deployment file; returns the run's summary (etc_agent.fleet.supervisor.summarize_run) with
-    ``operator_exit``,
-    ``exit_codes`` and ``failures``.  The run folder ``out`` has the layout of an ``etc-fleet run``."""
+    deployment file (``operator_args``: more flags for ``etc-fleet start``); returns the run's summary
+    (etc_agent.fleet.supervisor.summarize_run) with ``operator_exit``, ``exit_codes`` and ``failures``.
+    The run folder ``out`` has the layout of an ``etc-fleet run``."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "logs").mkdir(exist_ok=True)
     sc_path = out / "scenario.toml"
@@ -218,6 +224,7 @@ def fly_across(scenario: Path, out: Path, speedup: float = 2.0, ekf_delay: float
             for vid in sc.ids
         }
         op_args = ["start", "--deploy", str(files["ground"]), "--ready-timeout", "150", "--wait"]
+        op_args += operator_args
         op = lab.python("ground", "etc_agent.fleet.cli", op_args, logs / "operator.log")
         try:
             op_code = op.proc.wait(timeout=150 + (sc.t_f + 40.0) / speedup)

@@ -22,8 +22,10 @@ from; :func:`read_trace` does both.
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, ClassVar
@@ -46,6 +48,7 @@ from etc_agent.records.jsonl import (
     with_field_docs,
 )
 from etc_agent.records.summary import Trace
+from network.log_stream import LogBatcher
 
 if TYPE_CHECKING:
     from etc_agent.coordination.agent_core import AgentCore, TickOutput
@@ -284,6 +287,11 @@ def record_to_json(rec: AgentRecord) -> dict:
 # -- writing -----------------------------------------------------------------------------------------------
 
 
+#: Mission s between two ticks of the log's stream (the frames of the view are 0.1 s apart): a fifth of
+#: the ticks at 50 Hz, so a fleet followed from afar costs its links 4-5 KB/s per vehicle and mission s.
+STREAM_TICK_S = 0.1
+
+
 class AgentLog:
     """Writes an agent's log (appends: a rejoined life continues the same file)."""
 
@@ -293,12 +301,40 @@ class AgentLog:
         self._f: IO[str] | None = self.path.open("a", encoding="utf-8", buffering=1 << 16)
         self.flush_s = flush_s
         self._last_flush = time.monotonic()
+        self._batcher: LogBatcher | None = None
+        self._send: Callable[[bytes], None] | None = None
+        self._next_streamed_tick = -math.inf
+
+    def stream_to(self, send: Callable[[bytes], None] | None) -> None:
+        """Also hand the lines from now on, in batches (:class:`network.log_stream.LogBatcher`), to
+        ``send`` (the agent's zenoh link): every record but the ticks, thinned to one per
+        ``STREAM_TICK_S`` mission s; ``None`` sends what is pending and stops."""
+        if send is None:
+            self._send_pending()
+            self._batcher = self._send = None
+            return
+        self._batcher, self._send, self._next_streamed_tick = LogBatcher(), send, -math.inf
+
+    def _streams(self, obj: dict) -> bool:
+        if obj.get("k") != "tick":
+            return True
+        if obj["t"] < self._next_streamed_tick:
+            return False
+        self._next_streamed_tick = obj["t"] + STREAM_TICK_S - 1e-9
+        return True
+
+    def _send_pending(self) -> None:
+        if self._batcher is not None and self._send is not None and (batch := self._batcher.take()):
+            self._send(batch)
 
     def _line(self, obj: dict) -> None:
         if self._f is None:
             return
-        self._f.write(json.dumps(obj, separators=(",", ":"), allow_nan=False, default=float) + "\n")
+        line = json.dumps(obj, separators=(",", ":"), allow_nan=False, default=float)
+        self._f.write(line + "\n")
         now = time.monotonic()
+        if self._batcher is not None and self._streams(obj) and (batch := self._batcher.add(line, now)):
+            self._send(batch)
         if now - self._last_flush >= self.flush_s:
             self._f.flush()
             self._last_flush = now
@@ -342,10 +378,13 @@ class AgentLog:
         )
 
     def flush(self) -> None:
+        """The file, and the lines pending for the stream."""
+        self._send_pending()
         if self._f is not None:
             self._f.flush()
 
     def close(self) -> None:
+        self._send_pending()
         if self._f is not None:
             self._f.flush()
             self._f.close()

@@ -12,7 +12,9 @@ The rules:
 * Frames every ``FRAME_S`` of mission time from 0: each vehicle's position (its latest tick at or before
   the frame), its setpoint ``p_d,i(min(gamma_i + tau gamma_i', t_f))`` (``tau``: the tick's ``lead``), its
   trail (its positions over the last ``TRAIL_S``), and the time plots gamma_i - mean_j gamma_j, gamma_i'
-  and |e_PF,i|.
+  and |e_PF,i|; gamma_i at the frame is the tick's carried on at its gamma' (``gamma + gamma' (t -
+  t_tick)``), so vehicles whose ticks fall at other instants, or come thinned (a followed fleet's logs,
+  :mod:`network.log_stream`), are compared at one time.
 * The digraph's active edges ``(i, j)``, arrows ``j -> i`` between the vehicles, at each frame and at
   each switch of the schedule since the previous frame (every slot, however short).
 * A frame is drawn once the log of every vehicle the caller waits for has reached it (the shell stops
@@ -171,6 +173,10 @@ class _Track:
     def last(self) -> float:
         return self.t[-1] if self.t else -math.inf
 
+    def gamma_at(self, k: int, t: float) -> float:
+        """gamma at ``t`` from tick ``k`` at or before it, carried on at that tick's gamma'."""
+        return self.gamma[k] + self.gamma_dot[k] * max(0.0, t - self.t[k])
+
     def at(self, t: float) -> int | None:
         """Index of the latest tick at or before ``t`` (the first tick for an earlier ``t``)."""
         if not self.t:
@@ -277,21 +283,22 @@ class RecordingBuilder:
             here[vid] = k
         if not here:
             return
-        mean = sum(self.tracks[v].gamma[k] for v, k in here.items()) / len(here)
+        gammas = {v: self.tracks[v].gamma_at(k, t) for v, k in here.items()}
+        mean = sum(gammas.values()) / len(gammas)
         for vid, k in here.items():
             tr, c = self.tracks[vid], color_of(vid)
             p = tr.pos[k]
             out.append(
                 Row(vehicle_entity("vehicles", vid), t, Points([p], [c], [VEHICLE_RADIUS_M], [f"UAV {vid}"]))
             )
-            g_sp = min(tr.gamma[k] + tr.lead[k] * tr.gamma_dot[k], sc.t_f)
+            g_sp = min(gammas[vid] + tr.lead[k] * tr.gamma_dot[k], sc.t_f)
             sp = tuple(map(float, self.paths[vid](g_sp)))
             out.append(Row(vehicle_entity("setpoints", vid), t, Points([sp], [c], [0.4])))
             tr.trail.append((t, p))
             while tr.trail and tr.trail[0][0] < t - TRAIL_S:
                 tr.trail.popleft()
             out.append(Row(vehicle_entity("trails", vid), t, Strips([[q for _, q in tr.trail]], [c], 0.1)))
-            out.append(Row(plot_entity("gamma_minus_mean", vid), t, Scalar(tr.gamma[k] - mean)))
+            out.append(Row(plot_entity("gamma_minus_mean", vid), t, Scalar(gammas[vid] - mean)))
             out.append(Row(plot_entity("gamma_dot", vid), t, Scalar(tr.gamma_dot[k])))
             out.append(Row(plot_entity("path_error", vid), t, Scalar(tr.e_pf[k])))
         for ts in [*sc.schedule.switches_between(t - FRAME_S, t), t] if t > 0.0 else [t]:

@@ -13,7 +13,8 @@ and publishes each delivery of :class:`network.gate.rules.GateCore` on ``etc/<fl
   due instant.  Publishing happens under the core's lock, so a link's FIFO order is kept on the wire.
 * Logs: every decision as a JSON line in ``<log>/gate_events.jsonl`` (flushed every ``flush_s``), mission
   messages too (``outcome`` ``mission_<outcome>``); counters in the status JSON (atomically replaced every
-  ``status_s`` and at exit).
+  ``status_s`` and at exit).  The same lines go out in batches on ``etc/<fleet>/log/gate``
+  (:mod:`network.log_stream`) for an operator who follows the fleet from another host.
 * Strangers: anything on a tx key that is not ``tx/<id>`` is rejected as ``bad_key``; a packet whose sender
   is not the id of its key as ``sender_mismatch``; no callback lets an exception out (unexpected ones are
   counted ``internal_error`` and logged with their traceback).
@@ -35,7 +36,8 @@ import zenoh
 
 from network.clock import MissionClock
 from network.gate.rules import Delivery, GateCore
-from network.keys import key_id
+from network.keys import GATE_LOG, key_id
+from network.log_stream import LogBatcher
 from network.mission import MissionLatch
 from network.scenario import Scenario
 from network.zenoh_config import ZenohSettings
@@ -74,6 +76,7 @@ class Gate(ZenohNode):
         self._pubs: dict[int, zenoh.Publisher] = {}
         self._threads: list[threading.Thread] = []
         self._events_file = None
+        self._log: zenoh.Publisher | None = None
         self._tx_prefix = f"{self.keys.root}/tx"
 
     # -- lifecycle ----------------------------------------------------------------------------------
@@ -86,6 +89,7 @@ class Gate(ZenohNode):
     def _declare(self, s: zenoh.Session) -> None:
         for i in self.scenario.ids:
             self._pubs[i] = self._sample_publisher(s, self.keys.rx(i))
+        self._log = self._log_publisher(s, self.keys.log(GATE_LOG))
         self._entities.append(s.declare_subscriber(self.keys.mission, self._puts(self._take_mission)))
         self._entities.append(s.declare_subscriber(self.keys.tx("*"), self._guarded(self._on_tx)))
         for target in (self._scheduler, self._housekeeping):
@@ -102,6 +106,7 @@ class Gate(ZenohNode):
         for th in self._threads:
             th.join(timeout=2.0)
         try:
+            self._flush(final=False, status=False)  # the last events' batch, while the session is open
             self._close_session()
         finally:
             self._flush(final=True)
@@ -215,9 +220,15 @@ class Gate(ZenohNode):
             events = [e.as_dict() for e in self.core.take_events()]
             events += self._mission_log
             self._mission_log = []
-        if self._events_file is not None and events:
-            self._events_file.write("".join(json.dumps(e) + "\n" for e in events))
+        lines = [json.dumps(e) for e in events]
+        if self._events_file is not None and lines:
+            self._events_file.write("".join(line + "\n" for line in lines))
             self._events_file.flush()
+        if self._session is not None and lines:
+            batcher = LogBatcher()
+            for batch in [batcher.add(line, 0.0) for line in lines] + [batcher.take()]:
+                if batch is not None:
+                    self._put_log(self._log, batch)
         if (status or final) and self.status_path is not None:
             tmp = self.status_path.with_suffix(self.status_path.suffix + ".tmp")
             tmp.write_text(json.dumps(self.status(), indent=1))

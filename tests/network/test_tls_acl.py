@@ -115,6 +115,14 @@ def test_each_certificate_may_use_only_its_own_keys():
     assert allowed(acl, "gate", "put", "ingress", "etc/f/rx/2")
     assert not allowed(acl, "monitor", "put", "ingress", "etc/f/tx/1")
     assert not allowed(acl, "stranger", "put", "ingress", "etc/f/tx/1")
+    assert allowed(acl, "agent-3", "put", "ingress", "etc/f/log/3")  # its log lines, not another's
+    assert not allowed(acl, "agent-3", "put", "ingress", "etc/f/log/2")
+    assert not allowed(acl, "agent-3", "put", "ingress", "etc/f/log/gate")
+    assert allowed(acl, "gate", "put", "ingress", "etc/f/log/gate")
+    assert not allowed(acl, "gate", "put", "ingress", "etc/f/log/1")
+    assert allowed(acl, "monitor", "declare_subscriber", "ingress", "etc/f/log/*")
+    assert allowed(acl, "monitor", "put", "egress", "etc/f/log/2")
+    assert not allowed(acl, "agent-3", "put", "egress", "etc/f/log/2")  # nobody else reads the logs
 
 
 LOG = """\

@@ -80,6 +80,18 @@ def test_a_frame_draws_position_setpoint_trail_and_plots(builder):
     assert at["plots/path_error/2"].value == pytest.approx(0.5)
 
 
+def test_gammas_are_compared_at_the_frame_whatever_the_instants_and_rate_of_the_ticks(builder):
+    """Five vehicles on one schedule (gamma = t) whose ticks fall at other instants, one thinned to 10 Hz
+    (a followed fleet's log): gamma_i - mean is zero at every frame, not the ticks' ages."""
+    for vid in range(1, 6):
+        dt = 0.1 if vid == 5 else 0.02
+        builder.add_agent(vid, ticks(vid, 2.0, dt=dt, t0=0.003 * vid))
+    rows = builder.rows(final=True)
+    entities = [f"plots/gamma_minus_mean/{vid}" for vid in range(1, 6)]
+    diffs = [r.item.value for e in entities for r in by_entity(rows, e) if r.t and r.t >= FRAME_S]
+    assert len(diffs) > 5 * 15 and max(map(abs, diffs)) < 1e-9
+
+
 def test_edges_follow_every_slot_of_the_schedule(builder):
     sc = builder.sc
     for vid in range(1, 6):
