@@ -21,9 +21,9 @@ from tests.paths import PAPER
 
 pytestmark = pytest.mark.integration
 SERVED = "(served"
-#: A small laptop's browser window: Chromium renders the 3-D view in software here, and a screenshot's
-#: cost grows with its pixels (1600 x 1000 took 3-4 s a shot, this 1-1.5 s).
-WINDOW = (1000, 640)
+#: A laptop's browser window: Chromium renders the 3-D view in software here, and a screenshot's
+#: cost grows with its pixels (1600 x 1000 took 3-4 s a shot, this about 2 s).
+WINDOW = (1280, 800)
 
 
 def etc_fleet(name: str, args: list[str], log: Path) -> Child:
