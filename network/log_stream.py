@@ -6,9 +6,9 @@ The protocol (docs/reference/wire.md):
 
 * A batch is UTF-8 JSON lines, each one record exactly as its writer puts it in its file (one object per
   line, ``\\n`` after each), at most :data:`MAX_BATCH_BYTES`.  A writer sends what it logged since its last
-  batch once :data:`BATCH_WALL_S` wall s have passed, and the rest when it flushes; a line longer than a
-  batch is not sent (the file still has it).  Best effort: a batch lost on the way is a gap in the
-  follower's copy, never a wrong line.
+  batch with the first line logged :data:`BATCH_WALL_S` wall s or more after that batch's first, and the
+  rest when it flushes.  Best effort: a batch lost on the way is a gap in the follower's copy, never a
+  wrong line.
 * A follower takes a batch only on the key of a fleet member (an id of the scenario, or ``gate``), and
   of it only the lines that are one JSON object; the rest is dropped and counted (:func:`split_batch`).
 
@@ -28,21 +28,17 @@ BATCH_WALL_S = 0.2  # wall s between two batches of one writer
 class LogBatcher:
     """Lines in, batches out: :meth:`add` a line (no trailing newline) at wall time ``now``; it returns the
     batch to send when one is due (or full), else None; :meth:`take` returns what is left (None if
-    nothing).  ``dropped`` counts lines too long for any batch."""
+    nothing).  A line longer than a batch goes alone (a follower drops it as too long, and counts it)."""
 
     period_s: float = BATCH_WALL_S
     max_bytes: int = MAX_BATCH_BYTES
-    dropped: int = 0
     _lines: list[bytes] = field(default_factory=list)
     _size: int = 0
     _since: float | None = None
 
     def add(self, line: str, now: float) -> bytes | None:
         data = line.encode("utf-8") + b"\n"
-        if len(data) > self.max_bytes:
-            self.dropped += 1
-            return None
-        out = self.take() if self._size + len(data) > self.max_bytes else None
+        out = self.take() if self._lines and self._size + len(data) > self.max_bytes else None
         self._lines.append(data)
         self._size += len(data)
         if self._since is None:

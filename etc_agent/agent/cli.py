@@ -556,7 +556,7 @@ class Agent:
         period = loop_period_s(core.coord.cfg.trigger, self.args.rate)
         t_stop = self.sc.t_f + self.args.margin
         t_give_up = self.sc.t_f + max(self.args.margin, self.args.arrival_timeout)
-        arrival_point, arrival_normal = core.path(self.sc.t_f), core.vel_path(self.sc.t_f)
+        arrival_point, arrival_normal = core.arrival_plane()
         crossed = False
         link_lost = False
         reported = "ready"

@@ -227,6 +227,17 @@ class AgentCore:
         acc = self.drag.compensate(vel, acc)
         return SetpointENU(j[0:3], np.array(vel), np.array(acc), on_path=(here[0:3], here[3:6] * gd))
 
+    def arrival_plane(self) -> tuple[np.ndarray, np.ndarray]:
+        """(point, normal) of the arrival plane: through ``p_d(t_f)``, normal to ``p_d'(t_f)``; for a path
+        that ends at rest, to the direction it arrives from (its last chord, ``p_d(t_f) - p_d(0.99
+        t_f)``, else its whole one), so a vehicle that stops on its final point arrives there too."""
+        t_f = self.scenario.t_f
+        end = self.path(t_f)
+        for normal in (self.vel_path(t_f), end - self.path(0.99 * t_f), end - self.path(0.0)):
+            if float(np.linalg.norm(normal)) > 1e-9:
+                return end, normal
+        return end, np.array([0.0, 0.0, 1.0])  # a path that never moves: arrived once at its height
+
     def tighten_limits(self, limits: Limits) -> None:
         """Bound the setpoints by ``limits`` too (a connected autopilot's own, read at connect)."""
         self.limits = self.limits.tighter(limits)

@@ -162,11 +162,12 @@ def run_inprocess(
                     rejected=a.rejected,
                 )
             )
+    planes = {vid: a.arrival_plane() for vid, a in agents.items()}
     summary = summarize(
         list(traces.values()),
         scenario.t_f,
-        {vid: a.path(scenario.t_f) for vid, a in agents.items()},
-        {vid: a.vel_path(scenario.t_f) for vid, a in agents.items()},
+        {vid: point for vid, (point, _) in planes.items()},
+        {vid: normal for vid, (_, normal) in planes.items()},
         dict(gate.counters),
         gamma_dot_d=scenario.coordination.pace[-1][1],
     )

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -48,7 +49,7 @@ import zenoh
 from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet.deploy import DeployError, load_deployment, operator_settings
 from etc_agent.fleet.log_mirror import LogMirror
-from etc_agent.fleet.supervisor import default_out, holds_a_run, summarize_run
+from etc_agent.fleet.supervisor import default_out, draw_run_folder, new_run_folder, summarize_run
 from etc_agent.fleet.view_flags import add_view_arguments
 from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
@@ -180,10 +181,10 @@ def start(
     if follow is None:
         return _start(settings, sc, speedup, lead_s, ready_timeout_s, wait, out)
     folder = follow.folder
-    write_run_info(folder, sc, speedup, settings)
+    created = write_run_info(folder, sc, speedup, settings)
     mirror = LogMirror(folder, sc.ids)
     live = None
-    code = 1
+    code: int | None = None  # None: interrupted
     try:
         if follow.view:
             from etc_agent.fleet.view import LiveView
@@ -192,12 +193,17 @@ def start(
         code = _start(settings, sc, speedup, lead_s, ready_timeout_s, True, out, mirror)
     finally:
         mirror.close()
-        if (folder / "epoch").exists():
-            finish_folder(folder, sc, mirror, out, [] if code == 0 else ["not every agent arrived"])
-        if live is not None:
-            if code == 0 or (folder / "epoch").exists():
-                live.hold()
-            live.close()
+        try:
+            if mirror.epoch is None:  # refused: nothing flew, and the folder is free for the next try
+                discard_run_folder(folder, created, mirror)
+            else:
+                failures = [] if code == 0 else ["interrupted" if code is None else "not every agent arrived"]
+                finish_folder(folder, sc, mirror, out, failures)
+                if live is not None:
+                    live.hold()
+        finally:
+            if live is not None:
+                live.close()
     return code
 
 
@@ -234,7 +240,7 @@ def _start(
         m = MissionAnnouncement(sc.fleet, epoch, speedup, sc.t_f, sent=time.time())
         mon.announce(m)
         if mirror is not None:
-            (mirror.out / "epoch").write_text(repr(epoch))
+            mirror.mark_start(epoch)
         when = time.strftime("%H:%M:%S", time.localtime(epoch)) + f".{int(epoch % 1 * 1000):03d}"
         out(f"EPOCH {epoch:.6f}")
         out(
@@ -256,29 +262,36 @@ def _wait_gone(mon: FleetMonitor, ids: Iterable[int], deadline: float) -> None:
     time.sleep(LAST_BATCH_WALL_S)
 
 
-def write_run_info(folder: Path, sc: Scenario, speedup: float, settings: ZenohSettings) -> None:
-    """The run folder of a followed fleet: its scenario and run.json (mode ``hosts``), before any log."""
-    if holds_a_run(folder):
-        raise ValueError(f"{folder} already holds a run: give a new --out")
-    folder.mkdir(parents=True, exist_ok=True)
+def write_run_info(folder: Path, sc: Scenario, speedup: float, settings: ZenohSettings) -> bool:
+    """The run folder of a followed fleet: its scenario and run.json (mode ``hosts``), before any log;
+    True if it made the folder."""
+    created = not folder.exists()
+    new_run_folder(folder)
+    (folder / "epoch").unlink(missing_ok=True)
     (folder / "scenario.toml").write_text(Path(sc.path).read_text())
-    info = {"mode": "hosts", "fleet": sc.fleet, "speedup": speedup, "zenoh_endpoint": list(settings.connect)}
+    info = {"mode": "hosts", "fleet": sc.fleet, "speedup": speedup, "zenoh_endpoint": settings.connect[0]}
     (folder / "run.json").write_text(json.dumps(info, indent=2))
+    return created
+
+
+def discard_run_folder(folder: Path, created: bool, mirror: LogMirror) -> None:
+    """What a refused start wrote: the folder if it made it, else its files in it."""
+    if created:
+        shutil.rmtree(folder, ignore_errors=True)
+        return
+    for path in [*mirror.paths.values(), folder / "scenario.toml", folder / "run.json"]:
+        path.unlink(missing_ok=True)
 
 
 def finish_folder(folder: Path, sc: Scenario, mirror: LogMirror, out: Print, failures: list[str]) -> None:
-    """After the mission: summary.json, the figures and recording.rrd, all from the copied logs."""
-    from etc_agent.fleet.recording import write_recording
-    from etc_agent.fleet.report import write_figures
-
+    """After the mission: summary.json, the figures and recording.rrd, all from the copied logs (what
+    cannot be written is said, never raised: the copied logs are the record)."""
     extra = {"mode": "hosts", "failures": failures, "logs_received": dict(mirror.counts)}
-    summary = summarize_run(folder, sc, extra)
-    for what, write in (("figures", write_figures), ("recording", write_recording)):
-        try:
-            write(folder)
-        except Exception as exc:  # a courtesy: the summary and the logs are the record
-            summary.setdefault("warnings", []).append(f"{what} not written: {exc}")
-            (folder / "summary.json").write_text(json.dumps(summary, indent=2))
+    try:
+        draw_run_folder(folder, summarize_run(folder, sc, extra))
+    except (OSError, ValueError) as exc:
+        out(f"run folder {folder}: the summary could not be written: {exc}")
+        return
     out(f"run folder {folder}: the fleet's logs, summary.json, figures, recording.rrd")
 
 

@@ -642,7 +642,7 @@ def summarize_run(out: Path, sc: Scenario, extra: dict) -> dict:
         except OSError:
             tr = None
         core = AgentCore(sc, vid)
-        path_end[vid], normal[vid] = core.path(sc.t_f), core.vel_path(sc.t_f)
+        path_end[vid], normal[vid] = core.arrival_plane()
         if tr is None or len(tr.t) < 2:
             extra.setdefault("failures", []).append(f"agent {vid} logged no mission")
             continue
@@ -746,14 +746,20 @@ def run_inprocess_folder(opts: FleetOptions) -> tuple[Path, dict]:
 
 def run_fleet(opts: FleetOptions) -> tuple[Path, dict]:
     out, summary = run_inprocess_folder(opts) if opts.inprocess else run_processes(opts)
-    if opts.figures:  # the figures and recording.rrd, both drawn from the logs
-        from etc_agent.fleet.recording import write_recording
-        from etc_agent.fleet.report import write_figures
-
-        for what, write in (("figures", write_figures), ("recording", write_recording)):
-            try:
-                write(out)
-            except Exception as exc:  # a courtesy: the summary and the logs are the record
-                summary.setdefault("warnings", []).append(f"{what} not written: {exc}")
-                (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if opts.figures:
+        draw_run_folder(out, summary)
     return out, summary
+
+
+def draw_run_folder(out: Path, summary: dict) -> None:
+    """The figures and recording.rrd of a run folder, both drawn from its logs; what cannot be drawn is
+    a warning in ``summary`` (rewritten to summary.json), never an error: the logs are the record."""
+    from etc_agent.fleet.recording import write_recording
+    from etc_agent.fleet.report import write_figures
+
+    for what, write in (("figures", write_figures), ("recording", write_recording)):
+        try:
+            write(out)
+        except Exception as exc:  # a courtesy: the summary and the logs are the record
+            summary.setdefault("warnings", []).append(f"{what} not written: {exc}")
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -185,13 +185,15 @@ def wait_for_close(info: ViewInfo, linger: float | None) -> None:
     how = "until Ctrl-C" if linger is None else f"for {linger:g} s (Ctrl-C ends it sooner)"
     print(f"view: {info.url} (served {how})", file=sys.stderr, flush=True)
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    main = threading.current_thread() is threading.main_thread()  # only there can SIGTERM be taken
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set()) if main else None
     try:
         stop.wait(linger)
     except KeyboardInterrupt:
         pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        if main:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def note_in_run_json(run: Path, info: ViewInfo) -> None:

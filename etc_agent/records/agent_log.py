@@ -287,9 +287,13 @@ def record_to_json(rec: AgentRecord) -> dict:
 # -- writing -----------------------------------------------------------------------------------------------
 
 
-#: Mission s between two ticks of the log's stream (the frames of the view are 0.1 s apart): a fifth of
-#: the ticks at 50 Hz, so a fleet followed from afar costs its links 4-5 KB/s per vehicle and mission s.
+#: Mission s between two ticks of the log's stream (the view's frames are 0.1 s apart): a fifth of the
+#: ticks at 50 Hz, so a fleet followed from afar costs its links 4-5 KB/s per vehicle and mission s.
 STREAM_TICK_S = 0.1
+
+
+def _slot(t: float) -> int:
+    return math.floor(t / STREAM_TICK_S + 1e-9)
 
 
 class AgentLog:
@@ -303,28 +307,43 @@ class AgentLog:
         self._last_flush = time.monotonic()
         self._batcher: LogBatcher | None = None
         self._send: Callable[[bytes], None] | None = None
-        self._next_streamed_tick = -math.inf
+        self._held_tick: tuple[float, str] | None = None  # the latest tick, streamed once its slot ends
 
     def stream_to(self, send: Callable[[bytes], None] | None) -> None:
         """Also hand the lines from now on, in batches (:class:`network.log_stream.LogBatcher`), to
-        ``send`` (the agent's zenoh link): every record but the ticks, thinned to one per
-        ``STREAM_TICK_S`` mission s; ``None`` sends what is pending and stops."""
+        ``send`` (the agent's zenoh link): every record but the ticks, of which only the last before each
+        multiple of ``STREAM_TICK_S`` mission s (each frame of the view has the tick just before it);
+        ``None`` sends what is pending and stops."""
         if send is None:
             self._send_pending()
             self._batcher = self._send = None
             return
-        self._batcher, self._send, self._next_streamed_tick = LogBatcher(), send, -math.inf
+        self._batcher, self._send, self._held_tick = LogBatcher(), send, None
 
-    def _streams(self, obj: dict) -> bool:
-        if obj.get("k") != "tick":
-            return True
-        if obj["t"] < self._next_streamed_tick:
-            return False
-        self._next_streamed_tick = obj["t"] + STREAM_TICK_S - 1e-9
-        return True
+    def _stream(self, obj: dict, line: str, now: float) -> None:
+        if obj.get("k") == "tick":
+            held, self._held_tick = self._held_tick, (obj["t"], line)
+            if held is None or _slot(obj["t"]) == _slot(held[0]):
+                return
+            line = held[1]  # the last tick of its slot
+        elif obj.get("k") == "end":  # a life's last tick goes before its end
+            self._release_held(now)
+        self._add(line, now)
+
+    def _add(self, line: str, now: float) -> None:
+        if (batch := self._batcher.add(line, now)) is not None:
+            self._send(batch)
+
+    def _release_held(self, now: float) -> None:
+        if self._held_tick is not None:
+            self._add(self._held_tick[1], now)
+            self._held_tick = None
 
     def _send_pending(self) -> None:
-        if self._batcher is not None and self._send is not None and (batch := self._batcher.take()):
+        if self._batcher is None or self._send is None:
+            return
+        self._release_held(time.monotonic())
+        if batch := self._batcher.take():
             self._send(batch)
 
     def _line(self, obj: dict) -> None:
@@ -333,8 +352,8 @@ class AgentLog:
         line = json.dumps(obj, separators=(",", ":"), allow_nan=False, default=float)
         self._f.write(line + "\n")
         now = time.monotonic()
-        if self._batcher is not None and self._streams(obj) and (batch := self._batcher.add(line, now)):
-            self._send(batch)
+        if self._batcher is not None:
+            self._stream(obj, line, now)
         if now - self._last_flush >= self.flush_s:
             self._f.flush()
             self._last_flush = now

@@ -201,7 +201,9 @@ class RunInfo:
     """What the launcher adds to the figures in ``summary.json`` (etc_agent.fleet.supervisor): how the run
     was flown and what went wrong.  Keys a mode does not write read as their defaults."""
 
-    mode: str = rec_field("mode", "processes or inprocess", check=text, default="")
+    mode: str = rec_field(
+        "mode", "processes, inprocess, or hosts (etc-fleet start --out)", check=text, default=""
+    )
     comm: str = rec_field("comm", "--comm: etc or periodic:HZ", check=text, default="")
     speedup: float | None = rec_field(
         "speedup", "--speedup (null in process)", "-", check=_opt_real, default=None

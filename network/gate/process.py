@@ -106,8 +106,10 @@ class Gate(ZenohNode):
         for th in self._threads:
             th.join(timeout=2.0)
         try:
-            self._flush(final=False, status=False)  # the last events' batch, while the session is open
-            self._close_session()
+            try:
+                self._flush(final=False, status=False)  # the last events' batch, while the session is open
+            finally:
+                self._close_session()
         finally:
             self._flush(final=True)
             if self._events_file is not None:

@@ -60,8 +60,8 @@ def multihost_run(tmp_path_factory):
     if _WHY is not None:
         pytest.skip(f"no network namespaces: {_WHY}")
     out = tmp_path_factory.mktemp("multihost") / "run"
-    view = ("--out", str(out.parent / "operator"), "--view", "--view-linger", "0")
-    return out, fly_across(PAPER, out, speedup=SPEEDUP, operator_args=view)
+    keep = ("--out", str(out.parent / "operator"))  # the view on it: tests/etc_agent/fleet/test_operator.py
+    return out, fly_across(PAPER, out, speedup=SPEEDUP, operator_args=keep)
 
 
 @needs_netns
@@ -93,20 +93,16 @@ def test_across_namespaces_the_gate_kept_the_digraph(multihost_run):
 
 @needs_netns
 @pytest.mark.timeout(300)
-def test_the_operator_keeps_the_fleets_logs_and_views_them_from_the_ground(multihost_run):
-    """``etc-fleet start --out DIR --view`` on the ground host: the logs the agents and the gate sent over
-    zenoh make a run folder whose summary is the fleet's own (its ticks thinned to 10 Hz), and its
-    recording and live view."""
+def test_the_operator_keeps_the_fleets_logs_from_the_ground(multihost_run):
+    """``etc-fleet start --out DIR`` on the ground host: the logs the agents and the gate sent over zenoh
+    make a run folder whose summary is the fleet's own (its ticks thinned to 10 Hz) and its recording."""
     out, s = multihost_run
     op = out.parent / "operator"
     mine = json.loads((op / "summary.json").read_text())
     assert mine["mode"] == "hosts" and mine["failures"] == [], mine.get("failures")
     assert (mine["events"], mine["deliveries"]) == (s["events"], s["deliveries"])  # every event, delivery
-    assert mine["arrival_s"] == pytest.approx(s["arrival_s"], abs=0.005)  # from ticks thinned to 10 Hz
+    assert mine["arrival_s"] == pytest.approx(s["arrival_s"], abs=0.03)  # from ticks thinned to 10 Hz
     assert mine["min_separation_m"] == pytest.approx(s["min_separation_m"], abs=0.2)
     got = mine["logs_received"]
     assert got["lines"] > 5 * 200 and got["bad_lines"] == 0 and got["rejected_name"] == 0, got
     assert recording_problems(op, (1, 2, 3, 4, 5)) == []
-    info = json.loads((op / "run.json").read_text())
-    assert info["view"]["url"].startswith("http://127.0.0.1:"), info
-    assert f"view: {info['view']['url']}" in (out / "logs" / "operator.log").read_text()

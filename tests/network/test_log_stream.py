@@ -19,12 +19,12 @@ def test_a_batch_goes_out_once_its_period_has_passed_and_take_sends_the_rest():
     assert b.take() == b'{"a":4}\n' and b.take() is None
 
 
-def test_a_full_batch_goes_out_at_once_and_a_line_longer_than_any_batch_is_counted():
+def test_a_full_batch_goes_out_at_once_and_a_line_longer_than_any_batch_goes_alone():
     b = LogBatcher(period_s=100.0, max_bytes=20)
     assert b.add("x" * 9, 0.0) is None
     assert b.add("y" * 10, 0.0) == b"x" * 9 + b"\n"  # the second would overflow: the first goes alone
-    assert b.add("z" * 30, 0.0) is None and b.dropped == 1
-    assert b.take() == b"y" * 10 + b"\n"
+    assert b.add("z" * 30, 0.0) == b"y" * 10 + b"\n"
+    assert b.take() == b"z" * 30 + b"\n"  # too long for a follower, which drops and counts it
 
 
 @given(st.lists(st.dictionaries(st.text(max_size=5), st.integers() | st.text(max_size=20), max_size=4)))
@@ -39,7 +39,7 @@ def test_every_line_sent_is_received_once_in_order(objs):
             good, bad = split_batch(batch)
             assert bad == 0
             got += [g.decode() for g in good]
-    assert got == [line for line in lines if len(line.encode()) + 1 <= 120]
+    assert got == lines
 
 
 def test_a_follower_keeps_only_lines_that_are_one_json_object():

@@ -4,8 +4,10 @@ time, the sending rules, and the periodic baseline on the same code path."""
 import numpy as np
 import pytest
 
+from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet.inprocess import prescribed_vehicles, run_inprocess
-from tests.etc_agent.conftest import line_scenario
+from network.scenario import parse_scenario
+from tests.etc_agent.conftest import line_doc, line_scenario
 
 
 @pytest.fixture(scope="module")
@@ -150,3 +152,23 @@ def test_refresh_resends_the_latest_sample_on_each_out_edge_every_refresh_period
             assert e.seq == latest, f"{j} -> {i} at {e.t_send}: sample {e.seq}, latest {latest}"
     assert run.summary["transmissions"] - plain.summary["transmissions"] > 6 * 3.0 / (refresh + period)
     assert run.summary["events"] == plain.summary["events"]
+
+
+def test_a_path_that_ends_at_rest_arrives_along_its_last_chord():
+    """Lines that stop on their final point (p_d'(t_f) = 0): the arrival plane faces the way the vehicle
+    comes, and the prescribed fleet arrives at t_f; a cruising end keeps p_d'(t_f) as the normal."""
+    doc = line_doc()
+    for v in doc["vehicles"]:
+        x = v["control_points"][0][0]
+        v["control_points"] = [[x, 0.0, 20.0], [x, 50.0, 20.0], [x, 150.0, 20.0], [x, 150.0, 20.0]]
+        v["initial_offset"] = [0.0, 0.0, 0.0]
+    sc = parse_scenario(doc, "rest")
+    core = AgentCore(sc, 1)
+    point, normal = core.arrival_plane()
+    assert np.linalg.norm(core.vel_path(sc.t_f)) < 1e-9
+    np.testing.assert_allclose(point, [10.0, 150.0, 20.0], atol=1e-9)
+    assert normal[1] > 0 and abs(normal[0]) + abs(normal[2]) < 1e-9
+    run = run_inprocess(sc, prescribed_vehicles(sc), margin_s=1.0)
+    assert all(a == pytest.approx(sc.t_f, abs=0.05) for a in run.summary["arrival_s"]), run.summary
+    cruise = AgentCore(line_scenario(), 1)
+    np.testing.assert_allclose(cruise.arrival_plane()[1], cruise.vel_path(21.1))

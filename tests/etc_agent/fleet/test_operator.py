@@ -13,6 +13,7 @@ import pytest
 from etc_agent.agent.peer_link import PeerLink
 from etc_agent.fleet.operator_cli import (
     AgentRow,
+    Follow,
     finished,
     fleet_rows,
     main,
@@ -21,7 +22,10 @@ from etc_agent.fleet.operator_cli import (
     start_lead,
     status,
 )
+from etc_agent.lab.faults import gone
 from etc_agent.lab.sitl import gate_process
+from etc_agent.records.agent_log import AgentLog, read_agent_log
+from etc_agent.records.gate_log import read_gate_log
 from network.mission import AgentStatus
 from network.packet import SampleFilter
 from network.scenario import load_scenario
@@ -155,6 +159,73 @@ def test_start_announces_the_epoch_and_follows_the_agents_to_arrival(fleet):
     assert f"EPOCH {m.epoch:.6f}" in lines
     assert "all 3 agents arrived" in lines
     assert any("agent 2: running" in ln for ln in lines)
+
+
+@pytest.mark.integration  # a real etc-gate process
+def test_start_out_keeps_the_logs_the_agents_and_the_gate_send(fleet, tmp_path):
+    """Each fake agent's AgentLog streams through its PeerLink as a real agent's does; the operator copies
+    the lines into its run folder with the gate's and serves its view (``--view``), and writes the
+    summary and the recording once the agents are gone."""
+    settings, _, _, sc = fleet
+    run = tmp_path / "followed"
+    lines: list[str] = []
+    result: dict = {}
+    follow = Follow(run, view=True, linger=0.0)
+    th = threading.Thread(
+        target=lambda: result.update(code=start(settings, sc, 4.0, out=lines.append, follow=follow))
+    )
+    links = [agent(settings, sc, vid) for vid in sc.ids]
+    logs = [AgentLog(tmp_path / "agents" / f"agent_{vid}.jsonl") for vid in sc.ids]
+    try:
+        for a, log in zip(links, logs, strict=True):
+            a.__enter__()
+            log.stream_to(a.put_log)
+            a.report("ready")
+        th.start()
+        m = links[0].wait_mission(10.0)
+        assert m is not None
+        for k in range(50):  # 1 mission s of ticks at 50 Hz
+            for vid, log in zip(sc.ids, logs, strict=True):
+                log.write("tick", t=0.02 * k, g=0.02 * k, gd=1.0, pos=[0.0, 5.0 * vid, 10.0], epf=[0, 0, 0])
+        for a, log in zip(links, logs, strict=True):
+            log.write("end", t=1.0, state="arrived")
+            log.stream_to(None)
+            a.report("arrived", (4.0, 0.0, 10.0))
+        time.sleep(0.5)
+    finally:
+        for a, log in zip(links, logs, strict=True):
+            log.close()
+            a.__exit__(None, None, None)  # gone: the operator stops waiting for the logs
+        th.join(timeout=40)
+    assert result["code"] == 0, lines
+    for vid in sc.ids:
+        copy = read_agent_log(run / f"agent_{vid}.jsonl")
+        assert [round(t.t, 2) for t in copy.ticks] == [round(0.1 * k + 0.08, 2) for k in range(10)]  # thinned
+        assert copy.ends[-1].state == "arrived" and copy.skipped == 0
+    gate = read_gate_log(run / "gate" / "gate_events.jsonl")
+    assert [r.outcome for r in gate.missions] == ["mission_start"] and gate.skipped == 0  # the gate's log
+    info = json.loads((run / "run.json").read_text())
+    assert info["mode"] == "hosts" and float((run / "epoch").read_text()) == m.epoch
+    assert info["view"]["url"].startswith("http://127.0.0.1:") and gone(info["view"]["pid"])
+    assert (run / "recording.rrd").stat().st_size > 0
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["logs_received"]["rejected_name"] == 0 and summary["logs_received"]["lines"] >= 3 * 11
+    assert any(ln.startswith(f"run folder {run}") for ln in lines)
+
+
+@pytest.mark.integration  # a real etc-gate process
+def test_start_out_refused_or_on_a_used_folder_flies_nothing(fleet, tmp_path, capsys):
+    settings, ep, scen, sc = fleet
+    run = tmp_path / "refused"
+    with agent(settings, sc, 1) as a1:
+        a1.report("ready")
+        assert start(settings, sc, 4.0, ready_timeout_s=1.0, out=print, follow=Follow(run)) == 1
+    assert not run.exists()  # nothing flew: the folder it made is gone, free for the next try
+    used = tmp_path / "used"
+    used.mkdir()
+    (used / "agent_1.jsonl").write_text("")
+    assert main(["start", "--zenoh", ep, "--scenario", str(scen), "--out", str(used)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
 
 
 def test_the_rules_of_readiness_rows_and_lead():
