@@ -87,7 +87,7 @@ from etc_agent.coordination.setpoint_limits import (
 )
 from etc_agent.records.agent_log import AgentLog, EndRecord, InfoRecord, PreRecord, RxRecord
 from etc_agent.safety.mission_area import area_problems
-from etc_agent.safety.prestart import own_route, route, route_problems, shares_home, waiting_for
+from etc_agent.safety.prestart import level_leg, own_route, route, route_problems, shares_home, waiting_for
 from etc_agent.safety.vehicle_clock import PaceConfig, VehiclePace
 from network import diagnostics
 from network.auth import FleetSecret, client_auth, packet_key, read_key_file
@@ -429,12 +429,25 @@ class Agent:
                 time.sleep(min(0.05, self.wall(0.1)))
 
     def _fly_to(self, veh: VehicleLink, target_ned: np.ndarray, what: str, tol: float, keep_sending=True):
+        """Fly to ``target_ned`` and wait there: as a position target, or a level leg on an autopilot that
+        needs it (``paced_level_legs``) at the pace of :func:`etc_agent.safety.prestart.level_leg`
+        (position and velocity streamed)."""
+
         def near() -> bool:
             p, v = veh.tm.pos_ned, veh.tm.vel_ned
             return p is not None and np.linalg.norm(p - target_ned) < tol and np.linalg.norm(v) < 0.5
 
+        start = veh.tm.pos_ned.copy()
+        step = target_ned - start
+        horizontal = float(np.hypot(step[0], step[1])) > abs(float(step[2]))
+        level = keep_sending and veh.kind.paced_level_legs and horizontal
+        t0 = time.monotonic()
+
         def send() -> None:
-            if keep_sending:
+            if level:
+                pos, vel = level_leg(start, target_ned, (time.monotonic() - t0) * self.args.speedup)
+                veh.send_setpoint(pos, vel)
+            elif keep_sending:
                 veh.send_setpoint(target_ned)
             self.log_pre(veh)
 

@@ -46,6 +46,10 @@ class AutopilotKind:
     land: tuple[float, float, float]
     takeoff_by_command: bool  # ArduCopter: NAV_TAKEOFF; PX4: climb in OFFBOARD with setpoints
     setpoints_before_mode: bool  # PX4: OFFBOARD needs setpoints flowing before the switch
+    #: PX4: OFFBOARD flies a bare position target at full speed and overshoots it (by 1.2-2.5 m), so the
+    #: agent paces its level legs (:func:`etc_agent.safety.prestart.level_leg`); ArduCopter's GUIDED
+    #: shapes a position target itself and stops on it (fed a pace, it overshot a 7 m leg by 3.5 m)
+    paced_level_legs: bool = False
     #: PX4: an integer parameter's PARAM_VALUE carries its bytes, not its value cast to a float
     params_bytewise: bool = False
 
@@ -77,6 +81,7 @@ PX4 = AutopilotKind(
     takeoff_by_command=False,
     setpoints_before_mode=True,
     params_bytewise=True,
+    paced_level_legs=True,
 )
 
 

@@ -49,6 +49,38 @@ LOW_TRANSIT_M = 3.0
 #: observable) and 0.5 m off its level leg, at its ready altitude.
 CLIMB_CLEARANCE_M = 4.0
 LEVEL_CLEARANCE_M = 1.0
+#: The pace of a level leg (:func:`level_leg`): cruise speed (m/s) and the acceleration at both ends.
+LEG_SPEED_MPS = 8.0
+LEG_ACCEL_MPS2 = 2.5
+
+
+def level_leg(
+    start: np.ndarray, end: np.ndarray, t: float, speed: float = LEG_SPEED_MPS, accel: float = LEG_ACCEL_MPS2
+) -> tuple[np.ndarray, np.ndarray]:
+    """(position, velocity) at ``t`` s into a straight leg from ``start`` to ``end`` flown at a
+    trapezoidal pace: up to ``speed`` at ``accel``, on at ``speed``, down to rest at ``end`` (a triangle
+    when the leg is too short to reach ``speed``).  Streamed to an autopilot with the velocity fed
+    forward, it ends its leg at rest on ``end`` instead of overshooting a bare position step (real PX4
+    SIH overshot by 1.2-2.5 m), so a vehicle keeps to the room its level leg was given (the agent paces
+    the legs of the autopilots that need it: ``AutopilotKind.paced_level_legs``)."""
+    d = np.asarray(end, dtype=float) - np.asarray(start, dtype=float)
+    length = float(np.linalg.norm(d))
+    if length < 1e-9:
+        return np.asarray(end, dtype=float).copy(), np.zeros(3)
+    u = d / length
+    v = min(speed, float(np.sqrt(accel * length)))  # the peak speed
+    t_acc = v / accel
+    t_cruise = (length - v * t_acc) / v
+    t_total = 2.0 * t_acc + t_cruise
+    t = min(max(t, 0.0), t_total)
+    if t < t_acc:
+        s, sd = 0.5 * accel * t * t, accel * t
+    elif t < t_acc + t_cruise:
+        s, sd = 0.5 * v * t_acc + v * (t - t_acc), v
+    else:
+        r = t_total - t
+        s, sd = length - 0.5 * accel * r * r, accel * r
+    return np.asarray(start, dtype=float) + u * s, u * sd
 
 
 def shares_home(home_a: Sequence[float], home_b: Sequence[float], separation_m: float) -> bool:

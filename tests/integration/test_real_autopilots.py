@@ -113,16 +113,16 @@ BAR = {
     },
     # the trigger order on average (vehicles 3-5 against 1-2, as the bundled fleet's test has it): in
     # two runs of eight vehicle 3 tied with vehicle 1 or fell below it (4 4 3 10 9)
-    # before the start the planned routes keep 11 m between level legs (the paper's ready points 2 and 3
-    # are 11.5 m apart: no more room exists), and PX4 SIH strays from its leg by up to 1.2 m (1 and 4
-    # came within 9.77 m once in CI): held to the in-flight floor there
+    # before the start the planned routes keep 11 m between level legs: flown as bare position steps PX4
+    # SIH overshot them by up to 1.2 m (1 and 4 came within 9.77 m once in CI); paced since
+    # (AutopilotKind.paced_level_legs: 11.08-11.53 m in three runs)
     "px4": {
         "spread_s": 0.1,
         "mean_s": 0.15,
         "deliveries": 0.02,
         "paper_events": "mean",
         "min_sep_m": 9.5,
-        "min_sep_before_m": 9.5,
+        "min_sep_before_m": 10.0,
     },
 }
 
@@ -137,7 +137,7 @@ def test_the_paper_mission_on_five_real_autopilots_meets_the_bar(kind, tmp_path)
     assert s["arrival_spread_s"] <= bar["spread_s"], s["arrival_spread_s"]
     assert abs(s["mean_arrival_minus_tf_s"]) <= bar["mean_s"], s["mean_arrival_minus_tf_s"]
     # booted at their ground points, they took off at once and reached their ready points without
-    # coming within 10 m of each other (PX4: the in-flight floor, see BAR)
+    # coming within 10 m of each other
     assert s["min_separation_before_start_m"] >= bar["min_sep_before_m"], s["min_separation_before_start_m"]
     assert s["min_separation_m"] >= max(bar["min_sep_m"], 10.0 - s["max_path_error_m_after_5s"]), (
         s["min_separation_m"],

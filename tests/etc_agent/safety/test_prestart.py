@@ -14,6 +14,7 @@ from etc_agent.safety.prestart import (
     CLIMB_CLEARANCE_M,
     LEVEL_CLEARANCE_M,
     ground_points,
+    level_leg,
     own_route,
     prestart_order,
     route,
@@ -162,3 +163,29 @@ def test_ready_points_closer_than_the_routes_need_leave_no_ground_points():
     ready = {1: np.array([0.0, 0.0, 30.0]), 2: np.array([10.5, 0.0, 30.0])}
     assert ground_points(ready, 10.0) is None
     assert ground_points(ready, 10.0, climb_clearance_m=0.0, level_clearance_m=0.0) is not None
+
+
+@given(
+    end=st.tuples(*[st.floats(-60.0, 60.0)] * 3),
+    speed=st.floats(0.5, 8.0),
+    accel=st.floats(0.3, 3.0),
+)
+def test_a_level_leg_starts_and_ends_at_rest_within_its_pace(end, speed, accel):
+    start, end = np.array([1.0, -2.0, 20.0]), np.array(end)
+    ts = np.linspace(-1.0, 2.0 * np.linalg.norm(end - start) / 0.3 + 10.0, 2001)
+    legs = [level_leg(start, end, t, speed, accel) for t in ts]
+    pos = np.array([p for p, _ in legs])
+    vel = np.array([v for _, v in legs])
+    np.testing.assert_allclose(pos[0], start, atol=1e-9)
+    np.testing.assert_allclose(pos[-1], end, atol=1e-6)
+    assert np.abs(vel[0]).max() < 1e-9 and np.abs(vel[-1]).max() < 1e-6
+    speeds = np.linalg.norm(vel, axis=1)
+    assert speeds.max() <= speed + 1e-9
+    assert np.all(np.diff(speeds) <= accel * np.diff(ts) + 1e-9)  # never faster than accel, up or down
+    assert np.all(np.diff(speeds) >= -accel * np.diff(ts) - 1e-9)
+    along = (pos - start) @ (end - start)
+    assert np.all(np.diff(along) >= -1e-9)  # never back, never past the end
+    dist = np.linalg.norm(end - start)
+    if dist > 0:  # on the segment all the way
+        off = np.linalg.norm(np.cross(pos - start, end - start), axis=1) / dist
+        assert off.max() < 1e-6
