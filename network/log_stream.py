@@ -18,6 +18,7 @@ The protocol (docs/reference/wire.md):
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 
 MAX_BATCH_BYTES = 256 * 1024
@@ -53,6 +54,14 @@ class LogBatcher:
         out = b"".join(self._lines)
         self._lines, self._size, self._since = [], 0, None
         return out
+
+
+def batches_of(lines: list[str], max_bytes: int = MAX_BATCH_BYTES) -> list[bytes]:
+    """``lines`` (no trailing newlines) as the fewest batches of at most ``max_bytes`` each, in order (a
+    writer that sends all it has at once: the gate at each flush)."""
+    b = LogBatcher(period_s=math.inf, max_bytes=max_bytes)
+    out = [batch for line in lines if (batch := b.add(line, 0.0)) is not None]
+    return out + ([last] if (last := b.take()) is not None else [])
 
 
 def split_batch(data: bytes) -> tuple[list[bytes], int]:

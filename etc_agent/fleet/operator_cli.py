@@ -36,6 +36,7 @@ mission too and keeps it: the logs the agents and the gate send on ``etc/<fleet>
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import sys
@@ -50,7 +51,7 @@ from etc_agent.coordination.agent_core import AgentCore
 from etc_agent.fleet.deploy import DeployError, load_deployment, operator_settings
 from etc_agent.fleet.log_mirror import LogMirror
 from etc_agent.fleet.supervisor import default_out, draw_run_folder, new_run_folder, summarize_run
-from etc_agent.fleet.view_flags import add_view_arguments
+from etc_agent.fleet.view_flags import VIEW_LOG, add_view_arguments
 from network.auth import FleetSecret, client_auth
 from network.fleet_monitor import FleetMonitor
 from network.mission import AgentStatus, MissionAnnouncement
@@ -194,9 +195,7 @@ def start(
     finally:
         mirror.close()
         try:
-            if mirror.epoch is None:  # refused: nothing flew, and the folder is free for the next try
-                discard_run_folder(folder, created, mirror)
-            else:
+            if mirror.epoch is not None:
                 failures = [] if code == 0 else ["interrupted" if code is None else "not every agent arrived"]
                 finish_folder(folder, sc, mirror, out, failures)
                 if live is not None:
@@ -204,6 +203,8 @@ def start(
         finally:
             if live is not None:
                 live.close()
+            if mirror.epoch is None:  # refused: nothing flew, and the folder is free for the next try
+                discard_run_folder(folder, created, mirror)
     return code
 
 
@@ -279,8 +280,11 @@ def discard_run_folder(folder: Path, created: bool, mirror: LogMirror) -> None:
     if created:
         shutil.rmtree(folder, ignore_errors=True)
         return
-    for path in [*mirror.paths.values(), folder / "scenario.toml", folder / "run.json"]:
-        path.unlink(missing_ok=True)
+    for path in [*mirror.paths.values(), folder / "scenario.toml", folder / "run.json", VIEW_LOG]:
+        (folder / path).unlink(missing_ok=True)
+    for sub in ("gate", "logs"):
+        with contextlib.suppress(OSError):  # only if empty: nothing of anyone else's goes
+            (folder / sub).rmdir()
 
 
 def finish_folder(folder: Path, sc: Scenario, mirror: LogMirror, out: Print, failures: list[str]) -> None:

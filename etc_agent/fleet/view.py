@@ -43,6 +43,7 @@ from etc_agent.fleet.recording import (
     log_rows,
     new_stream,
 )
+from etc_agent.fleet.view_flags import VIEW_LOG
 from network.scenario import ScenarioError, load_scenario
 from network.zenoh_config import LOOPBACK_HOST, free_tcp_port
 
@@ -127,7 +128,7 @@ class LiveView:
         self.run = Path(run)
         self.linger = linger
         self.run.mkdir(parents=True, exist_ok=True)
-        self.server = ViewServer(self.run / "logs" / "view.log")
+        self.server = ViewServer(self.run / VIEW_LOG)
         self.info = self.server.start()
         self._stop = threading.Event()
         self._done = threading.Event()

@@ -37,7 +37,7 @@ import zenoh
 from network.clock import MissionClock
 from network.gate.rules import Delivery, GateCore
 from network.keys import GATE_LOG, key_id
-from network.log_stream import LogBatcher
+from network.log_stream import batches_of
 from network.mission import MissionLatch
 from network.scenario import Scenario
 from network.zenoh_config import ZenohSettings
@@ -226,11 +226,9 @@ class Gate(ZenohNode):
         if self._events_file is not None and lines:
             self._events_file.write("".join(line + "\n" for line in lines))
             self._events_file.flush()
-        if self._session is not None and lines:
-            batcher = LogBatcher()
-            for batch in [batcher.add(line, 0.0) for line in lines] + [batcher.take()]:
-                if batch is not None:
-                    self._put_log(self._log, batch)
+        if self._session is not None:
+            for batch in batches_of(lines):
+                self._put_log(self._log, batch)
         if (status or final) and self.status_path is not None:
             tmp = self.status_path.with_suffix(self.status_path.suffix + ".tmp")
             tmp.write_text(json.dumps(self.status(), indent=1))

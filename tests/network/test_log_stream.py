@@ -8,7 +8,7 @@ import json
 from hypothesis import given
 from hypothesis import strategies as st
 
-from network.log_stream import MAX_BATCH_BYTES, LogBatcher, split_batch
+from network.log_stream import MAX_BATCH_BYTES, LogBatcher, batches_of, split_batch
 
 
 def test_a_batch_goes_out_once_its_period_has_passed_and_take_sends_the_rest():
@@ -40,6 +40,15 @@ def test_every_line_sent_is_received_once_in_order(objs):
             assert bad == 0
             got += [g.decode() for g in good]
     assert got == lines
+
+
+def test_all_at_once_lines_make_the_fewest_batches_in_order():
+    assert batches_of([]) == []
+    assert batches_of(["a" * 9, "b" * 9, "c" * 30, "d"], max_bytes=20) == [
+        b"a" * 9 + b"\n" + b"b" * 9 + b"\n",
+        b"c" * 30 + b"\n",
+        b"d\n",
+    ]
 
 
 def test_a_follower_keeps_only_lines_that_are_one_json_object():

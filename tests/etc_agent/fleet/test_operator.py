@@ -220,7 +220,11 @@ def test_start_out_refused_or_on_a_used_folder_flies_nothing(fleet, tmp_path, ca
     with agent(settings, sc, 1) as a1:
         a1.report("ready")
         assert start(settings, sc, 4.0, ready_timeout_s=1.0, out=print, follow=Follow(run)) == 1
+        mine = tmp_path / "mine"
+        mine.mkdir()
+        assert start(settings, sc, 4.0, ready_timeout_s=1.0, out=print, follow=Follow(mine)) == 1
     assert not run.exists()  # nothing flew: the folder it made is gone, free for the next try
+    assert list(mine.iterdir()) == []  # a folder of the user's: only what it wrote there is gone
     used = tmp_path / "used"
     used.mkdir()
     (used / "agent_1.jsonl").write_text("")
