@@ -14,7 +14,7 @@ import pytest
 from etc_agent.lab.faults import SPEEDUP
 from etc_agent.lab.netns import Lab, fly_across, lab_unavailable
 from network.scenario import load_scenario
-from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples, recording_problems
+from tests.integration.fleet_checks import deliveries_on_inactive_edges, missing_samples
 from tests.paths import PAPER
 
 pytestmark = [pytest.mark.integration]
@@ -60,8 +60,7 @@ def multihost_run(tmp_path_factory):
     if _WHY is not None:
         pytest.skip(f"no network namespaces: {_WHY}")
     out = tmp_path_factory.mktemp("multihost") / "run"
-    keep = ("--out", str(out.parent / "operator"))  # the view on it: tests/etc_agent/fleet/test_operator.py
-    return out, fly_across(PAPER, out, speedup=SPEEDUP, operator_args=keep)
+    return out, fly_across(PAPER, out, speedup=SPEEDUP)
 
 
 @needs_netns
@@ -89,20 +88,3 @@ def test_across_namespaces_the_gate_kept_the_digraph(multihost_run):
     gate = json.loads((out / "gate" / "status.json").read_text())
     assert gate["counters"]["delivered"] > 0 and gate["stopped"] is True
     assert set(gate["edges"]) >= {"2<-1", "3<-2", "4<-3", "5<-4", "1<-5", "4<-2"}, gate["edges"]
-
-
-@needs_netns
-@pytest.mark.timeout(300)
-def test_the_operator_keeps_the_fleets_logs_from_the_ground(multihost_run):
-    """``etc-fleet start --out DIR`` on the ground host: the logs the agents and the gate sent over zenoh
-    make a run folder whose summary is the fleet's own (its ticks thinned to 10 Hz) and its recording."""
-    out, s = multihost_run
-    op = out.parent / "operator"
-    mine = json.loads((op / "summary.json").read_text())
-    assert mine["mode"] == "hosts" and mine["failures"] == [], mine.get("failures")
-    assert (mine["events"], mine["deliveries"]) == (s["events"], s["deliveries"])  # every event, delivery
-    assert mine["arrival_s"] == pytest.approx(s["arrival_s"], abs=0.03)  # from ticks thinned to 10 Hz
-    assert mine["min_separation_m"] == pytest.approx(s["min_separation_m"], abs=0.2)
-    got = mine["logs_received"]
-    assert got["lines"] > 5 * 200 and got["bad_lines"] == 0 and got["rejected_name"] == 0, got
-    assert recording_problems(op, (1, 2, 3, 4, 5)) == []
