@@ -163,6 +163,13 @@ class ZenohSettings:
         return self
 
 
+#: How a session retries an endpoint it lost or could not reach (ms; zenoh's default is 1 s doubling to
+#: 4 s, tries 1, 3 and 7 s after the loss): a client whose router restarts (the gate's supervision) is
+#: back within a second of the router, where the default left one out 3.5 s after a 3.5 s restart (a cold
+#: gate on a loaded machine; at speedup 2 that is 7 mission s without the new gate taking the mission).
+RECONNECT = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2.0}
+
+
 def config_dict(settings: ZenohSettings) -> dict:
     """The zenoh JSON5 configuration (as a dict) for ``settings``: scouting off, explicit endpoints."""
     s = settings.validated()
@@ -174,7 +181,7 @@ def config_dict(settings: ZenohSettings) -> dict:
         },
         # An empty list means "listen nowhere" for clients; routers and peers listen only where told.
         "listen": {"endpoints": list(s.listen)},
-        "connect": {"endpoints": list(s.connect)},
+        "connect": {"endpoints": list(s.connect), "retry": RECONNECT},
         "transport": {"link": {"tx": {"lease": s.lease_ms}}},
     }
     if s.auth is not None:

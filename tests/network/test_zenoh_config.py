@@ -8,6 +8,7 @@ opens a UDP socket (multicast scouting would).
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -107,3 +108,27 @@ def test_real_sessions_use_only_the_loopback_endpoint():
         assert table == "tcp"
         assert local.startswith("0100007F:")
         assert remote in ("00000000:0000", loop) or remote.startswith("0100007F:")
+
+
+@pytest.mark.timeout(60)
+def test_a_client_is_back_within_a_second_of_its_router_restarting():
+    """A supervised gate (the fleet's router) restarts in seconds; its clients retry every second at
+    most (``RECONNECT``), not by zenoh's default backoff, which tries 1, 3 and 7 s after the loss: out
+    3.5 s more after a 3.5 s restart."""
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    got: list[float] = []
+    router = open_session(ZenohSettings("router", listen=(ep,)))
+    try:
+        with open_session(ZenohSettings("client", connect=(ep,))) as client:
+            time.sleep(0.3)
+            router.close()
+            time.sleep(3.5)
+            router = open_session(ZenohSettings("router", listen=(ep,)))
+            back = time.monotonic()
+            router.declare_subscriber("k", lambda s: got.append(time.monotonic() - back))
+            while not got and time.monotonic() - back < 10.0:
+                client.put("k", b"1")
+                time.sleep(0.02)
+    finally:
+        router.close()
+    assert got and got[0] < 1.2, got
