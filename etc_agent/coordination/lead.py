@@ -33,7 +33,14 @@ so the lead no longer rings against the position loop whatever ``T``, and ``u`` 
 PX4 SIH (paper mission, speedup 1, ``bench/autopilots.py``) the coordination's share of the arrival spread
 was 24-37 ms in five runs of six (69 ms in the sixth), against 41-77 ms before, and the events kept
 the paper's order in five; the in-process bundled vehicle's spread went from 39 to 29 ms, and from
-29 to 19 ms with arrival regulation.  It starts from ``initial_s`` and runs from
+29 to 19 ms with arrival regulation.  PX4's lead is faster, ``T`` = 0.75 s: its along-track error
+wanders with the path's climb and curvature (standard deviation 0.10-0.15 m after 5 s at 1.5 s,
+0.06-0.12 m at 0.75 s), and the spread of five real PX4 SIH was 31-67 ms in four runs against 36-80 ms
+(78 or more in three) at 1.5 s, 27 and 38 ms with arrival regulation against 57; at 0.5 s 25-58 ms, at
+0.35 s 57-79 ms (the autopilot's noise passed on).  ArduCopter keeps 1.5 s: at 0.75 s two runs spread 15
+and 23 ms against 39, but with arrival regulation one vehicle of five started an along-track
+oscillation (period 5 s, growing to 6 m, its accelerations clipped at WPNAV_ACCEL and its climb at
+WPNAV_ACCEL_Z), which at 1.5 s it does not.  It starts from ``initial_s`` and runs from
 ``settle_s`` after the start on for a vehicle that starts off its path, not before, where it converges
 from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
 starts on its path (no initial offset: nothing to converge from) learns from ``t = 0`` on.  Never while
@@ -92,7 +99,9 @@ def lead_config_for(autopilot: str, simulated_drag: bool = False) -> LeadConfig:
     ``simulated_drag``: the agent feeds a simulated airframe's drag forward (PX4 SIH), whose measured
     lag, 0.06 s, is where PX4's lead starts (a PX4 without it, e.g. the bundled SITL, starts from 0)."""
     if autopilot == "px4":
-        return LeadConfig(settle_off_path_only=True, initial_s=0.06 if simulated_drag else 0.0)
+        return LeadConfig(
+            time_constant_s=0.75, settle_off_path_only=True, initial_s=0.06 if simulated_drag else 0.0
+        )
     return LeadConfig()
 
 

@@ -56,6 +56,8 @@ def test_the_lead_of_each_autopilot():
     assert lead_config_for("ardupilot") == LeadConfig()
     px4 = lead_config_for("px4", simulated_drag=True)
     assert px4.initial_s == 0.06 and not px4.runup and px4.settle_off_path_only
+    # PX4's lead follows its wandering lag twice as fast; ArduCopter's at 0.75 s oscillated once
+    assert px4.time_constant_s == 0.75 and lead_config_for("ardupilot").time_constant_s == 1.5
     assert lead_config_for("px4").initial_s == 0.0  # no simulated drag fed forward: no measured lag
     assert not px4.learns_at(-1.0) and not LeadConfig().learns_at(-1.0)
     assert LeadConfig(runup=True).learns_at(-1.0)
