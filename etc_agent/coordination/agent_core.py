@@ -63,12 +63,14 @@ def loop_period_s(trigger: Trigger, rate_hz: float = AGENT_RATE_HZ) -> float:
 class SetpointENU:
     """What the vehicle is told (``pos``, ``vel``, ``acc``: led and bounded), and ``on_path``, the point
     of the plan it stands for (position and velocity without the lead: ``pd(gamma)``, ``pd'(gamma)
-    gamma'``, or the run-up's), where a perfect path follower would be."""
+    gamma'``, or the run-up's), where a perfect path follower would be; ``clipped``: ``vel`` or ``acc`` was
+    bounded by the vehicle's limits."""
 
     pos: np.ndarray
     vel: np.ndarray
     acc: np.ndarray
     on_path: tuple[np.ndarray, np.ndarray] | None = None
+    clipped: bool = False
 
 
 @dataclass
@@ -187,7 +189,7 @@ class AgentCore:
             out = TickOutput(self.setpoint(), samples=res.samples)
         lead, c = self.lead, self.coord
         learns = lead is not None and lead.cfg.learns_at(now, self.starts_off_path)
-        if learns and self._t_last is not None and not c.arrived:
+        if learns and self._t_last is not None and not c.arrived and not out.setpoint.clipped:
             here = np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) * (now - t_m)
             p_plan, v_plan = out.setpoint.on_path  # pd(gamma), pd'(gamma) gamma' (or the run-up's)
             lead.update(now - self._t_last, here - p_plan, v_plan, 1.0)
@@ -225,7 +227,8 @@ class AgentCore:
         if clipped:
             self.counters["clipped_setpoints"] += 1
         acc = self.drag.compensate(vel, acc)
-        return SetpointENU(j[0:3], np.array(vel), np.array(acc), on_path=(here[0:3], here[3:6] * gd))
+        on_path = (here[0:3], here[3:6] * gd)
+        return SetpointENU(j[0:3], np.array(vel), np.array(acc), on_path=on_path, clipped=clipped)
 
     def arrival_plane(self) -> tuple[np.ndarray, np.ndarray]:
         """(point, normal) of the arrival plane: through ``p_d(t_f)``, normal to ``p_d'(t_f)``; for a path

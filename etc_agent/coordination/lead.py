@@ -45,8 +45,12 @@ WPNAV_ACCEL_Z), which at 1.5 s it does not.  It starts from ``initial_s`` and ru
 from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
 starts on its path (no initial offset: nothing to converge from) learns from ``t = 0`` on.  Never while
 the desired speed is below ``min_speed`` or the error beyond ``gate_m`` (a vehicle held back by a gust or
-a fault is for ``alpha`` to wait for).  With ``runup`` it also runs during the run-up, against the
-run-up's own curve; the agent leads the run-up by ``tau`` either way
+a fault is for ``alpha`` to wait for), nor while the setpoint is clipped (``AgentCore.step``: its velocity
+or acceleration at the vehicle's limit; the vehicle then trails by what it is not asked to do, not by a
+lag, and learning that winds the lead up: on real ArduCopter at ``T`` = 0.75 s a vehicle clipped at
+WPNAV_ACCEL swung its lead from +0.36 s to the -0.5 s bound and back, in a growing oscillation; on
+five real PX4 SIH it took the spread from 31-67 ms in five runs to 10-41 in three).  With ``runup`` it
+also runs during the run-up, against the run-up's own curve; the agent leads the run-up by ``tau`` either way
 (:meth:`etc_agent.coordination.runup.RunUp.setpoint` at ``t + tau``), so that the vehicle, not only its
 setpoint, passes its initial position at ``t = 0``.
 

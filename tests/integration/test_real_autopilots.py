@@ -99,8 +99,9 @@ def max_accel_h(out: Path, vid: int) -> float:
 #: 34-40 deliveries, events in the paper's order in five, vehicle 1 tied with vehicle 3 in the sixth,
 #: min separation 10.28-10.69 m): its position control
 #: wanders by tenths of a metre along the path, and alpha moves each gamma by it; its spread is held to
-#: 0.1 s and its mean arrival to 0.15 s of t_f.  With its lead twice as fast (0.75 s) four runs spread
-#: 31-67 ms, mean arrival -113 to -61 ms (at 1.5 s: 36-80 ms, and 107 ms once in CI).
+#: 0.1 s and its mean arrival to 0.15 s of t_f.  With its lead twice as fast (0.75 s) five runs spread
+#: 31-67 ms, mean arrival -113 to -61 ms (at 1.5 s: 36-80 ms, and 107 ms once in CI); with the lead held
+#: while the setpoint is clipped, three 10-41 ms, -82 to -71 ms.
 #: Separation: at least 10 m less the largest path-following error after 5 s, and never below
 #: ``min_sep_m`` (the bar's 9.5 m).
 BAR = {

@@ -4,6 +4,8 @@ bounds."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -129,3 +131,23 @@ def test_with_its_rate_fed_forward_the_lead_brings_a_lagging_vehicle_onto_its_pa
     e = fly_loop(True)
     assert abs(e[-1]) < 0.01 and max(e) <= 1e-9  # always behind, never past
     assert max(fly_loop(False)) > 0.01  # the former lead rings past pd(gamma)
+
+
+def test_the_lead_holds_while_the_setpoint_is_clipped():
+    """A vehicle held to its limits trails by what it is not asked to do: the lead does not learn it
+    (it would wind up), and learns again once the setpoint is within the limits."""
+    sc = load_scenario(PAPER)
+    leads = {}
+    for speed_h in (3.0, 30.0):  # the first below vehicle 1's 7 m/s, the second above
+        core = AgentCore(sc, 1)
+        core.lead.configure(lead_config_for("px4"))
+        core.tighten_limits(replace(core.limits, speed_h=speed_h))
+        clipped = []
+        for k in range(50):  # 1 s from t = 0, the vehicle 0.5 m behind pd(gamma) along the path
+            c = core.coord
+            v = core.vel_path(c.gamma)
+            out = core.step(k * 0.02, core.path(c.gamma) - 0.5 * v / np.linalg.norm(v), v)
+            clipped.append(out.setpoint.clipped)
+        leads[speed_h] = (core.lead.lead_s, all(clipped), any(clipped))
+    assert leads[3.0] == (0.0, True, True)
+    assert leads[30.0][0] > 0.0 and not leads[30.0][2]
