@@ -98,10 +98,11 @@ def max_accel_h(out: Path, vid: int) -> float:
 #: the lead's rate fed forward, six runs on a loaded machine: spread 58-83 ms, mean -103 to -14 ms,
 #: 34-40 deliveries, events in the paper's order in five, vehicle 1 tied with vehicle 3 in the sixth,
 #: min separation 10.28-10.69 m): its position control
-#: wanders by tenths of a metre along the path, and alpha moves each gamma by it; its spread is held to
+#: wanders by tenths of a metre along the path, and alpha moves each gamma by it; its spread was held to
 #: 0.1 s and its mean arrival to 0.15 s of t_f.  With its lead twice as fast (0.75 s) five runs spread
 #: 31-67 ms, mean arrival -113 to -61 ms (at 1.5 s: 36-80 ms, and 107 ms once in CI); with the lead held
-#: while the setpoint is clipped, three 10-41 ms, -82 to -71 ms.
+#: while the setpoint is clipped, three runs 10-41 ms, -82 to -71 ms, and four of this test 26-58 ms,
+#: -103 to -59 ms: its spread is held to the bar's 75 ms since, its mean arrival still to 0.15 s.
 #: Separation: at least 10 m less the largest path-following error after 5 s, and never below
 #: ``min_sep_m`` (the bar's 9.5 m).
 BAR = {
@@ -119,7 +120,7 @@ BAR = {
     # SIH overshot them by up to 1.2 m (1 and 4 came within 9.77 m once in CI); paced since
     # (AutopilotKind.paced_level_legs: 11.08-11.53 m in three runs)
     "px4": {
-        "spread_s": 0.1,
+        "spread_s": 0.075,
         "mean_s": 0.15,
         "deliveries": 0.02,
         "paper_events": "mean",
