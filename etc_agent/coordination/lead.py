@@ -34,13 +34,14 @@ PX4 SIH (paper mission, speedup 1, ``bench/autopilots.py``) the coordination's s
 was 24-37 ms in five runs of six (69 ms in the sixth), against 41-77 ms before, and the events kept
 the paper's order in five; the in-process bundled vehicle's spread went from 39 to 29 ms, and from
 29 to 19 ms with arrival regulation.  PX4's lead is faster, ``T`` = 0.75 s: its along-track error
-wanders with the path's climb and curvature (standard deviation 0.10-0.15 m after 5 s at 1.5 s,
-0.06-0.12 m at 0.75 s), and the spread of five real PX4 SIH was 31-67 ms in four runs against 36-80 ms
-(78 or more in three) at 1.5 s, 27 and 38 ms with arrival regulation against 57; at 0.5 s 25-58 ms, at
-0.35 s 57-79 ms (the autopilot's noise passed on).  ArduCopter keeps 1.5 s: at 0.75 s two runs spread 15
-and 23 ms against 39, but with arrival regulation one vehicle of five started an along-track
-oscillation (period 5 s, growing to 6 m, its accelerations clipped at WPNAV_ACCEL and its climb at
-WPNAV_ACCEL_Z), which at 1.5 s it does not.  It starts from ``initial_s`` and runs from
+wanders with the path's climb and curvature (standard deviation 0.07-0.16 m after 5 s at 1.5 s,
+0.06-0.12 m at 0.75 s), and the spread of five real PX4 SIH was 31-67 ms in five runs against 36-80 ms
+(78 or more in three of four) at 1.5 s, 27 and 38 ms with arrival regulation against 57; at 0.5 s
+25-58 ms, at 0.35 s 57-79 ms (the autopilot's noise passed on).  ArduCopter keeps 1.5 s: at 0.75 s two
+runs spread 15 and 23 ms against 39, but with arrival regulation one vehicle of five started an
+along-track oscillation (period 5 s, growing to 6 m, its accelerations clipped at WPNAV_ACCEL and its
+climb at WPNAV_ACCEL_Z), and with the hold below that vehicle's error still swung by 0.3 m (0.12 m at
+1.5 s).  It starts from ``initial_s`` and runs from
 ``settle_s`` after the start on for a vehicle that starts off its path, not before, where it converges
 from the paper's initial offsets (the law's business, not a lag); with ``settle_off_path_only`` a vehicle that
 starts on its path (no initial offset: nothing to converge from) learns from ``t = 0`` on.  Never while
@@ -49,10 +50,10 @@ a fault is for ``alpha`` to wait for), nor while the setpoint is clipped (``Agen
 or acceleration at the vehicle's limit; the vehicle then trails by what it is not asked to do, not by a
 lag, and learning that winds the lead up: on real ArduCopter at ``T`` = 0.75 s a vehicle clipped at
 WPNAV_ACCEL swung its lead from +0.36 s to the -0.5 s bound and back, in a growing oscillation; on
-five real PX4 SIH it took the spread from 31-67 ms in five runs to 10-41 in three).  With ``runup`` it
-also runs during the run-up, against the run-up's own curve; the agent leads the run-up by ``tau`` either way
-(:meth:`etc_agent.coordination.runup.RunUp.setpoint` at ``t + tau``), so that the vehicle, not only its
-setpoint, passes its initial position at ``t = 0``.
+five real PX4 SIH at 0.75 s the spread was 10-58 ms in seven runs with it, 31-67 ms in five
+without).  With ``runup`` it also runs during the run-up, against the run-up's own curve; the agent
+leads the run-up by ``tau`` either way (:meth:`etc_agent.coordination.runup.RunUp.setpoint` at
+``t + tau``), so that the vehicle, not only its setpoint, passes its initial position at ``t = 0``.
 
 What each autopilot gets is measured (:func:`lead_config_for`, the paper mission on five instances at
 speedup 1).  Real ArduCopter trails 0.36 m while accelerating and hardly at all in cruise: a lead learnt
