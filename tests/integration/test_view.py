@@ -21,9 +21,10 @@ from tests.paths import PAPER
 
 pytestmark = pytest.mark.integration
 SERVED = "(served"
-#: A laptop's browser window: Chromium renders the 3-D view in software here, and a screenshot's
-#: cost grows with its pixels (1600 x 1000 took 3-4 s a shot, this about 2 s).
-WINDOW = (1280, 800)
+#: A small browser window: Chromium renders the 3-D view in software here, and a screenshot's cost grows
+#: with its pixels (1600 x 1000 took 3-4 s a shot; on a quiet machine this test took 20.6 s at 1280 x 800,
+#: 14.3 s at this size, which still renders every vehicle, trail and edge the checks look for).
+WINDOW = (800, 500)
 
 
 def etc_fleet(name: str, args: list[str], log: Path) -> Child:
