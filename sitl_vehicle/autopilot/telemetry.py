@@ -146,7 +146,10 @@ class Home:
 class StreamSchedule:
     """Per-message intervals in simulated seconds; ``due(t)`` yields the messages to send now.
 
-    A message with interval ``T`` is sent at ``t0, t0 + T, ...`` (``t0`` = when it was enabled); when a
+    A message with interval ``T`` is sent first when it is enabled, then on the grid of its interval from
+    boot: at the first of ``k T`` (k = 1, 2, ...) after each send.  So every stream of one rate (and of
+    its divisors: 50 Hz with 10 Hz, 4 Hz with 1 Hz) falls due in the same frames, whenever each was asked
+    for, and the vehicle need not wake in between (a client cannot tell the phase of a stream); when a
     frame is late the schedule skips ahead rather than bursting.
     """
 
@@ -175,8 +178,8 @@ class StreamSchedule:
             nd = self.next_due[msg_id]
             if t + 1e-9 >= nd:
                 out.append(msg_id)
-                nd += interval
-                self.next_due[msg_id] = nd if nd > t else t + interval
+                # the next grid point after t (1e-6 of an interval: a t summed from frames just short of one)
+                self.next_due[msg_id] = (math.floor(t / interval + 1e-6) + 1) * interval
         return out
 
 

@@ -21,12 +21,18 @@
   comes back on its socket.
 * The fixed-step simulation loop paced by the mission clock: frame ``k`` (the autopilot, the vehicle
   advanced by ``1 / frame_hz``, the node's due output) runs once its end ``k / frame_hz`` is due on the
-  wall clock, and input is handled between the frames as it comes, with the simulated time and the
-  state of the last frame run.  The loop sleeps in ``select`` until input comes or the next frame that
-  has output due (a stream, the heartbeat) is due, but at most ``MAX_OUTPUT_DELAY_S`` wall seconds, and
-  then runs every frame due by then (at most ``MAX_FRAMES_PER_WAKE`` before it reads input again):
-  a frame that sends nothing need not wake the process, and what it does produce (a STATUSTEXT) waits
-  no longer than that.  What every link got in one wake leaves in one write.
+  wall clock.  Input is handled between the frames, in the order it was read, after the frames that
+  were due when it came (with their simulated time and state) and before the next one.  The loop
+  sleeps in ``select`` until the next frame that has output due (a stream, the heartbeat) is due, but
+  at most ``MAX_OUTPUT_DELAY_S`` wall seconds, then reads what came, runs every frame due (at most
+  ``MAX_FRAMES_PER_WAKE`` before it reads again) with the input between them, and sends.  When it came
+  is the kernel's receive time of the bytes (``SO_TIMESTAMPNS``, Linux; for TCP the time of the last
+  segment a read returns), so input need not wake the process: a vehicle streaming at 50 Hz to an
+  agent sending setpoints at 50 Hz wakes 50 times a second, not 100 (a wake costs this process 0.1-0.5
+  ms of CPU).  A socket whose reads carry no receive time (another system) wakes the loop when input
+  comes instead, and its input counts as come when it is read.  Either way what the input or a frame
+  produces (a reply, a STATUSTEXT) waits no longer than ``MAX_OUTPUT_DELAY_S``, and what every link
+  got in one wake leaves in one write.
 * The tlog (every message received on any link, and what the main port's channel sent), periodic JSON
   status, real-time-factor reports.
 """
@@ -41,6 +47,7 @@ import os
 import select
 import socket
 import struct
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -53,6 +60,10 @@ LOOPBACK = "127.0.0.1"
 MAX_OUTPUT_DELAY_S = 0.02
 #: Frames run in a row before input is read again, when the loop runs late.
 MAX_FRAMES_PER_WAKE = 8
+#: Reads in a row without a receive time after which a client's input wakes the loop.
+UNSTAMPED_READS = 3
+#: UDP datagrams read in one wake, at most.
+MAX_DATAGRAMS_PER_WAKE = 64
 
 
 @dataclass
@@ -97,12 +108,51 @@ class _Listener:
 
 
 @dataclass(eq=False)
+class _Input:
+    """Bytes read on a link, handled once the vehicle's time reaches ``t``: the end of the last frame
+    that was due when they came (module docstring)."""
+
+    t: float
+    link: int
+    data: bytes
+
+
+@dataclass(eq=False)
 class _Client:
     sock: socket.socket
     link: int
     listener: _Listener
     pending: bytearray = field(default_factory=bytearray)
     open: bool = True
+    stamped: bool = False  # its reads carry the kernel's receive time: no need to wake for its input
+    unstamped_reads: int = 0  # reads in a row without a receive time
+
+
+#: Room for one receive-time control message (two 64-bit fields).
+_STAMP_SPACE = socket.CMSG_SPACE(16)
+#: Linux's SO_TIMESTAMPNS (asm-generic: 35; Python does not name it), whose control message carries a
+#: 64-bit struct timespec on 64-bit systems; elsewhere none (a read then has no receive time).
+_SO_TIMESTAMPNS = 35 if sys.platform.startswith("linux") else None
+
+
+def _stamp_receipts(sock: socket.socket) -> bool:
+    """Ask the kernel to stamp what ``sock`` receives (False where it cannot)."""
+    if _SO_TIMESTAMPNS is None:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def _receipt(ancillary: list[tuple[int, int, bytes]]) -> float | None:
+    """The receive time (wall seconds) in a read's control messages, or None."""
+    for level, kind, data in ancillary:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(data) >= 16:
+            sec, nsec = struct.unpack("qq", data[:16])
+            return sec + nsec * 1e-9
+    return None
 
 
 def _tcp_listener(port: int) -> socket.socket:
@@ -136,8 +186,10 @@ class Endpoint:
         self.clients: list[_Client] = []
         self._readers: list[socket.socket] | None = None  # what poll waits on (None: to be listed again)
         self._by_link: dict[int, _Client] = {}
+        self._inbox: list[_Input] = []  # input read, not handled yet (module docstring)
         self.udp: socket.socket | None = None
         self.udp_link: int | None = None
+        self.udp_stamped = False
         self.tlog = None
         try:
             for i, port in enumerate((cfg.port, *cfg.gcs_ports)):
@@ -149,6 +201,7 @@ class Endpoint:
                 self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 self.udp.bind((LOOPBACK, cfg.udp_bind))
                 self.udp.setblocking(False)
+                self.udp_stamped = _stamp_receipts(self.udp)
                 self.udp_link = node.open_link(ground_station=True)
             self.tlog = open(cfg.tlog, "wb") if cfg.tlog else None  # noqa: SIM115 - closed in close()
             node.record_input = self.tlog is not None
@@ -267,7 +320,7 @@ class Endpoint:
             node.set_producing(link, True)
         else:
             link = node.open_link(ground_station=not lst.main)
-        c = _Client(conn, link, lst)
+        c = _Client(conn, link, lst, stamped=_stamp_receipts(conn))
         if lst.holder is None:
             lst.holder = c
         self.clients.append(c)
@@ -278,6 +331,7 @@ class Endpoint:
     def _drop(self, c: _Client) -> None:
         if not c.open:
             return
+        self._handle_input(c.link)  # its last words are handled before its link goes
         c.open = False
         with contextlib.suppress(OSError):
             c.sock.close()
@@ -292,63 +346,100 @@ class Endpoint:
             self.node.close_link(c.link)
         self.node.count("tcp_disconnects")
 
-    def _read(self, c: _Client) -> None:
+    def _read(self, c: _Client, now: float) -> None:
         if not c.open:
             return
         try:
-            data = c.sock.recv(65536)
+            data, ancillary, _, _ = c.sock.recvmsg(65536, _STAMP_SPACE)
         except (BlockingIOError, InterruptedError):
             return
         except OSError:
-            data = b""
+            data, ancillary = b"", []
         if not data:
             self._drop(c)
             return
+        came = _receipt(ancillary) if c.stamped else None
+        if c.stamped:
+            # bytes that came before the socket was told to stamp them have no receive time; reads that
+            # never do: wake for its input from now on
+            c.unstamped_reads = 0 if came is not None else c.unstamped_reads + 1
+            if c.unstamped_reads >= UNSTAMPED_READS:
+                c.stamped = False
+                self._readers = None
         self.node.count("rx_bytes", len(data))
-        self.node.feed(c.link, data)
+        self._inbox.append(_Input(self._due_end(now if came is None else came), c.link, data))
 
-    def _read_udp(self) -> None:
-        try:
-            data, _ = self.udp.recvfrom(65536)
-        except OSError:  # nothing there, or the error of an earlier send to a closed port
+    def _read_udp(self, now: float) -> None:
+        """The datagrams waiting, each with its own receive time where the kernel stamps them (at most
+        ``MAX_DATAGRAMS_PER_WAKE``: a flood cannot hold the loop)."""
+        for _ in range(MAX_DATAGRAMS_PER_WAKE):
+            try:
+                data, ancillary, _, _ = self.udp.recvmsg(65536, _STAMP_SPACE)
+            except OSError:  # nothing there, or the error of an earlier send to a closed port
+                return
+            came = _receipt(ancillary)
+            self.node.count("rx_bytes", len(data))
+            self._inbox.append(_Input(self._due_end(now if came is None else came), self.udp_link, data))
+
+    def _handle_input(self, link: int | None = None) -> None:
+        """Feed the node the input whose time has come (``link`` given: all of that link's, now)."""
+        if not self._inbox:
             return
-        self.node.count("rx_bytes", len(data))
-        self.node.feed(self.udp_link, data)
+        t, keep = self.node.stack.t + 1e-9, []
+        for item in self._inbox:
+            if item.t <= t if link is None else item.link == link:
+                self.node.feed(item.link, item.data)
+            else:
+                keep.append(item)
+        self._inbox = keep
 
-    def poll(self, timeout: float, duration: float | None = None) -> None:
-        """Wait up to ``timeout`` wall seconds for input, run the frames due by then (:meth:`frames`), then
-        handle the input and send what the node produced."""
+    def _due_end(self, now: float) -> float:
+        """The simulated time at the end of the last frame due at wall time ``now`` (the vehicle's time if
+        none is), summed frame by frame as the vehicle sums its time."""
+        t, dt = self.node.stack.t, self.dt
+        while self.wall_of_sim(t + dt) <= now:
+            t += dt
+        return t
+
+    def poll(self, wake: float, duration: float | None = None) -> None:
+        """Sleep until wall time ``wake`` (woken early by a connection, or by input from a socket without
+        receive times), read what came, then, once ``wake`` is past, run the frames due (:meth:`frames`,
+        which handles the input between them); then send what the node produced."""
         if self._readers is None:
-            self._readers = [lst.sock for lst in self.listeners] + [c.sock for c in self.clients]
-            if self.udp is not None:
+            self._readers = [lst.sock for lst in self.listeners] + [
+                c.sock for c in self.clients if not c.stamped
+            ]
+            if self.udp is not None and not self.udp_stamped:
                 self._readers.append(self.udp)
         writers = [c.sock for c in self.clients if c.pending]
         try:
-            r, w, _ = select.select(self._readers, writers, [], max(timeout, 0.0))
+            r, w, _ = select.select(self._readers, writers, [], max(wake - time.time(), 0.0))
         except InterruptedError:
             return
-        self.frames(time.time(), duration)
-        if r:
-            ready = set(r)
-            for lst in self.listeners:
-                if lst.sock in ready:
-                    self._accept(lst)
-            for c in list(self.clients):
-                if c.sock in ready:
-                    self._read(c)
-            if self.udp is not None and self.udp in ready:
-                self._read_udp()
+        now = time.time()
+        ready = set(r)
+        for lst in self.listeners:
+            if lst.sock in ready:
+                self._accept(lst)
+        for c in list(self.clients):
+            if c.stamped or c.sock in ready:
+                self._read(c, now)
+        if self.udp is not None and (self.udp_stamped or self.udp in ready):
+            self._read_udp(now)
         if w:
             for c in list(self.clients):
                 if c.sock in w:
                     self._flush(c)
+        if now >= wake:
+            self.frames(now, duration)
         self._write_out()
 
     def frames(self, now: float, duration: float | None = None) -> None:
         """Run every frame whose end is due at wall time ``now`` (at most ``MAX_FRAMES_PER_WAKE``; none past
-        ``duration`` simulated seconds)."""
+        ``duration`` simulated seconds), each after the input whose time has come."""
         stack, node, dt = self.node.stack, self.node, self.dt
         for _ in range(MAX_FRAMES_PER_WAKE):
+            self._handle_input()
             if self.stop or self._done(duration) or self.wall_of_sim(stack.t + dt) > now:
                 return
             stack.step(dt)
@@ -371,7 +462,7 @@ class Endpoint:
         next_status = next_epoch_check = time.time()
         next_rtf = next_status + self.cfg.rtf_log_period_s
         while not self.stop and not self._done(duration):
-            self.poll(self.next_wake() - time.time(), duration)
+            self.poll(self.next_wake(), duration)
             now = time.time()
             if self.cfg.epoch_file and not self.epoch_known and now >= next_epoch_check:
                 next_epoch_check = now + 0.1

@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import time
 
+import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from network.mavlink_signing import signing_timestamp
 from sitl_vehicle.autopilot.mavlink_node import MavlinkNode
+from sitl_vehicle.autopilot.telemetry import StreamSchedule
 from tests.sitl_vehicle.autopilot.test_mavlink_node import Gcs
 
 M = mavlink
@@ -92,3 +94,22 @@ def test_a_signed_command_captured_on_one_link_is_refused_on_another():
     other.run(1.1)
     hb = [m for m in other.inbox() if m.get_type() == "HEARTBEAT"]
     assert hb and hb[0].get_signed() and hb[0].get_link_id() == other.link  # signed, with its link id
+
+
+def test_streams_of_one_rate_fall_due_in_the_same_frames_whenever_each_was_asked_for():
+    s = StreamSchedule()
+    frames = [round(0.01 * k, 2) for k in range(1, 61)]
+    sent: dict[int, list[float]] = {1: [], 2: [], 3: []}
+    for t in frames:
+        if t == 0.01:
+            s.set_rate(1, 50.0, t)
+        if t == 0.03:
+            s.set_rate(2, 50.0, t)
+            s.set_rate(3, 10.0, t)
+        for mid in s.due(t):
+            sent[mid].append(t)
+    assert sent[1][:3] == [0.01, 0.02, 0.04] and sent[2][:2] == [0.03, 0.04]  # first at once, then the grid
+    assert set(sent[1][2:]) == set(sent[2][1:]) == {round(0.02 * k, 2) for k in range(2, 31)}
+    assert sent[3] == [0.03, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6]  # 10 Hz on the 50 Hz frames
+    assert s.next_time() == pytest.approx(0.62)
+    assert s.due(1.005) == [1, 2, 3] and s.due(1.01) == [] and s.due(1.02) == [1, 2]  # late: skips ahead
