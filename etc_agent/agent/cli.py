@@ -52,8 +52,10 @@ mission clock (:mod:`etc_agent.safety.vehicle_clock`): its pace is logged every 
 below ``--vehicle-clock-min`` (0.9; 0 = never) for 3 mission s (a simulator slower than the speedup) the
 agent holds its setpoint and fails, naming the speedup the machine holds.
 ``--rejoin`` (a restart mid-mission, by the launcher's ``--restart-agents``): skip steps 2-3 (the vehicle is
-armed and flying in GUIDED), take the start announcement that is already out, and resume from the
-vehicle's state (:mod:`etc_agent.coordination.rejoin`) with sequence numbers above the old life's.
+armed and flying in GUIDED / OFFBOARD, or held by PX4's offboard-loss failsafe, which a restart longer than
+COM_OF_LOSS_T meets: then the agent streams its hold setpoint and takes the vehicle back into OFFBOARD;
+a mode somebody commanded is refused), take the start announcement that is already out, and resume from
+the vehicle's state (:mod:`etc_agent.coordination.rejoin`) with sequence numbers above the old life's.
 """
 
 from __future__ import annotations
@@ -216,6 +218,7 @@ class Agent:
         self._ground_z: float | None = None  # local NED z of the vehicle on the ground
         self.pace = VehiclePace(PaceConfig(min_ratio=args.vehicle_clock_min))
         self._next_clock_log = -float("inf")
+        self.regain_guided = False  # rejoining a vehicle PX4's offboard-loss failsafe holds
 
     def wall(self, mission_s: float) -> float:
         return mission_s / self.args.speedup
@@ -229,7 +232,8 @@ class Agent:
     def connect(self, veh: VehicleLink, rejoin: bool = False) -> None:
         """Step 1: the autopilot, its telemetry, the local frame, its limits, drag and lead.  Rejoining
         (``--rejoin``) the vehicle flies on its last setpoint meanwhile, so its limits get 1 mission s
-        instead of 5, and it must already be armed and in GUIDED / OFFBOARD."""
+        instead of 5, and it must already be armed and in GUIDED / OFFBOARD, or held by PX4's
+        offboard-loss failsafe (taken back into OFFBOARD by :meth:`resume`)."""
         kind = veh.connect(self.wall(60.0))
         how = "rejoining: connected" if rejoin else "connected"
         self.info(f"{how} to {kind.name} system {veh.target_system} at {veh.url}")
@@ -239,8 +243,30 @@ class Agent:
         self.frame = LocalFrame.from_geodetic(*geo, self.origin)
         self.info("local origin placed", origin_geo=list(geo), origin_enu=self.frame.origin_enu.tolist())
         self.read_limits(veh, timeout_mission=1.0 if rejoin else 5.0)
-        if rejoin and not (veh.tm.armed and veh.in_guided()):
-            raise AgentError("cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD")
+        if rejoin:
+            self.check_rejoinable(veh)
+
+    def check_rejoinable(self, veh: VehicleLink) -> None:
+        """A rejoin takes over an armed vehicle in GUIDED / OFFBOARD, or one PX4's offboard-loss failsafe
+        holds (``self.regain_guided``); a vehicle on the ground, disarmed or in a mode somebody chose is
+        refused."""
+        tm, kind = veh.tm, veh.kind
+        self.regain_guided = False
+        if tm.armed and veh.in_guided():
+            return
+        on_ground = tm.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+        if tm.armed and not on_ground and kind.held_by_signal_loss(tm.custom_mode, tm.system_status):
+            self.regain_guided = True
+            self.info(
+                f"rejoining: the vehicle holds in {kind.mode_name(tm.custom_mode)} on PX4's offboard-loss "
+                "failsafe (CRITICAL): taking it back into OFFBOARD"
+            )
+            return
+        state = f"{'armed' if tm.armed else 'disarmed'}, {kind.mode_name(tm.custom_mode)}"
+        raise AgentError(
+            "cannot rejoin: the vehicle is not armed and flying in GUIDED / OFFBOARD, nor held by PX4's "
+            f"offboard-loss failsafe ({state}, system status {tm.system_status})"
+        )
 
     def wait_origin(self, veh: VehicleLink) -> None:
         """Wait (120 mission s: ArduCopter sets its EKF origin some 20-40 simulated s after boot) for a
@@ -490,6 +516,19 @@ class Agent:
         the vehicle's state now."""
         here = veh.tm.pos_ned.copy()
         veh.send_setpoint(here)  # the vehicle coasts on its last setpoint until it hears this
+        if self.regain_guided:  # PX4 takes OFFBOARD only with setpoints already flowing
+            t_end = time.monotonic() + self.wall(0.5)
+            veh.wait(
+                lambda: time.monotonic() > t_end,
+                self.wall(5.0),
+                "setpoints flowing",
+                every=lambda: veh.send_setpoint(here),
+            )
+            self._retry(
+                "mode OFFBOARD", veh, lambda: veh.set_mode(veh.kind.guided), lambda: veh.send_setpoint(here),
+                lambda: veh.in_guided(), timeout_mission=5.0,
+            )  # fmt: skip
+            self.info("rejoining: back in OFFBOARD")
         self.rehearse()
         deadline = time.monotonic() + self.wall(self.args.start_timeout)
         m = None

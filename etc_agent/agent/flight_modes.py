@@ -10,7 +10,10 @@ Chosen from the HEARTBEAT's ``autopilot`` field (the agent never assumes the bun
 * PX4 (MAV_AUTOPILOT_PX4 = 12): ``custom_mode = main << 16 | sub << 24``; OFFBOARD is main 6, hold is
   AUTO.LOITER (main 4, sub 3), land AUTO.LAND (4, 6).  DO_SET_MODE: param1 = 1, param2 = main, param3 = sub.
   OFFBOARD is accepted only while setpoints are already flowing (>= 2 Hz), so the agent streams a hold
-  setpoint first, switches, arms, and climbs with position setpoints (no takeoff command).
+  setpoint first, switches, arms, and climbs with position setpoints (no takeoff command).  Once the
+  setpoints stop for COM_OF_LOSS_T, PX4's offboard-loss failsafe takes the vehicle out of OFFBOARD (PX4
+  v1.15 SIH: into POSCTL) and its HEARTBEAT says MAV_STATE_CRITICAL until a mode is commanded; a Hold a
+  pilot commands says ACTIVE (:meth:`AutopilotKind.held_by_signal_loss`).
 
 The PX4 main and sub mode numbers (PX4's ``px4_custom_mode.h``) are written out here: pymavlink's dialect
 modules do not define them.
@@ -57,6 +60,16 @@ class AutopilotKind:
         if self.name == "ardupilot":
             return custom_mode == mavlink.COPTER_MODE_GUIDED
         return (custom_mode >> 16) & 0xFF == PX4_MAIN_OFFBOARD
+
+    def held_by_signal_loss(self, custom_mode: int, system_status: int) -> bool:
+        """Out of GUIDED / OFFBOARD because its setpoints stopped, and nobody has commanded a mode since:
+        PX4's offboard-loss failsafe (CRITICAL while it holds).  ArduCopter stays in GUIDED when they stop,
+        so a vehicle of its out of GUIDED was put there by somebody."""
+        return (
+            self.name == "px4"
+            and not self.in_guided(custom_mode)
+            and system_status == mavlink.MAV_STATE_CRITICAL
+        )
 
     def mode_name(self, custom_mode: int) -> str:
         if self.name == "ardupilot":

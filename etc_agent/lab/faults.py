@@ -102,27 +102,44 @@ def ticks(out: Path, vid: int) -> list[TickRecord]:
 
 
 def fly_with_crashes(
-    scenario: Path, out: Path, t_agent: float = 6.0, t_gate: float = 12.0
-) -> tuple[dict, int, str, float, float]:
-    """``scenario`` (the paper's mission) at speedup 2 with supervision and a 0.5 s refresh: agent 3 is
-    killed at mission ``t_agent``, the gate at ``t_gate`` or, if later, once agent 3 has rejoined (a
-    restarted agent that is still joining the router when the router dies fails again) (SIGKILL, no
-    chance to clean up).  Returns (summary, exit code, launcher output, the kill times).  Speedup 2, not
-    :data:`SPEEDUP`: a restarted agent takes a few tenths of a wall second to connect from the launcher's
-    warm spare (and seconds started cold, when the spare is not up yet), and its vehicle must still be at
-    speed when it rejoins (GUID_TIMEOUT, 3 vehicle s, is 0.75 wall s at speedup 4)."""
-    extra = ("--restart-agents", "--restart-gate", "--refresh", "0.5", "--margin", "4")
-    with launcher(out, scenario, *extra, speedup=2.0) as proc:
-        ta = wait_mission_t(out, t_agent)
+    scenario: Path,
+    out: Path,
+    t_agent: float = 6.0,
+    t_gate: float | None = 12.0,
+    vehicles: tuple[str, ...] = (),
+    speedup: float = 2.0,
+    hang_s: float = 0.0,
+) -> tuple[dict, int, str, float, float | None]:
+    """``scenario`` (the paper's mission) at ``speedup`` (2) with supervision and a 0.5 s refresh: agent 3
+    is killed at mission ``t_agent``, the gate (unless ``t_gate`` is None) at ``t_gate`` or, if later,
+    once agent 3 has rejoined (a restarted agent that is still joining the router when the router dies
+    fails again) (SIGKILL, no chance to clean up).  ``vehicles``: the launcher's vehicle flags (real
+    autopilots: ``--vehicles arducopter --arducopter-bin PATH``).  Returns (summary, exit code, launcher
+    output, the kill times).  Speedup 2, not :data:`SPEEDUP`: a restarted agent takes a few tenths of a
+    wall second to connect from the launcher's warm spare (and seconds started cold, when the spare is
+    not up yet), and its vehicle must still be at speed when it rejoins (GUID_TIMEOUT, 3 vehicle s, is
+    0.75 wall s at speedup 4).  ``hang_s``: agent 3 hangs (SIGSTOP) that many wall seconds before it is
+    killed, so that its vehicle's setpoint timeout passes (PX4's offboard-loss failsafe takes it out of
+    OFFBOARD).  A restart that fails for good ends the run (the launcher's rule): then agent 3 never
+    rejoins, and the summary says why."""
+    extra = ("--restart-agents", "--refresh", "0.5", "--margin", "4", *vehicles)
+    extra += ("--restart-gate",) if t_gate is not None else ()
+    tg = None
+    with launcher(out, scenario, *extra, speedup=speedup) as proc:
+        ta = wait_mission_t(out, t_agent, timeout_wall=400.0)
+        if hang_s > 0.0:
+            os.kill(pids(out)["agent_3"], signal.SIGSTOP)
+            time.sleep(hang_s)
         os.kill(pids(out)["agent_3"], signal.SIGKILL)
         deadline = time.monotonic() + 60.0
         while '"msg":"rejoined"' not in (out / "agent_3.jsonl").read_text(errors="replace"):
-            if time.monotonic() > deadline:
-                raise AssertionError("agent 3 never rejoined")
+            if time.monotonic() > deadline or proc.poll() is not None:
+                break
             time.sleep(0.05)
-        tg = wait_mission_t(out, t_gate)
-        os.kill(pids(out)["gate"], signal.SIGKILL)
-        text, _ = proc.communicate(timeout=150)
+        if t_gate is not None:
+            tg = wait_mission_t(out, t_gate)
+            os.kill(pids(out)["gate"], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=300)
     summary = json.loads((out / "summary.json").read_text())
     return summary, proc.returncode, text.decode(errors="replace"), ta, tg
 

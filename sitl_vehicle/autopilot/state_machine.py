@@ -29,8 +29,10 @@ Rules implemented (ArduCopter 4.x behaviour unless marked PX4):
   velocity/acceleration target brakes and holds.
 * PX4 OFFBOARD: the switch is refused unless the offboard signal is present (a setpoint within the last
   ``OFFBOARD_SIGNAL_S`` = 0.5 s, i.e. at least 2 Hz); in OFFBOARD, once no setpoint came for COM_OF_LOSS_T
-  seconds the failsafe switches to AUTO.LOITER (COM_OBL_RC_ACT 3: RTL, 4: LAND) with a STATUSTEXT.  A PX4
-  hold entered at speed ``v`` holds ``v / MPC_XY_P`` ahead (``Autopilot._stopping_point``).
+  seconds the failsafe switches to AUTO.LOITER (COM_OBL_RC_ACT 3: RTL, 4: LAND) with a STATUSTEXT, and the
+  HEARTBEAT reports MAV_STATE_CRITICAL until a mode is commanded (``Autopilot.failsafe``), as PX4 does
+  while a failsafe holds (PX4 v1.15 SIH: POSCTL, CRITICAL; a commanded Hold: ACTIVE).  A PX4 hold entered
+  at speed ``v`` holds ``v / MPC_XY_P`` ahead (``Autopilot._stopping_point``).
 * LAND descends at WPNAV_SPEED_DN above 10 m and LAND_SPEED below (PX4 MPC_LAND_SPEED); RTL returns at
   the current altitude (at least RTL_ALT) at WPNAV_SPEED and then lands.
 """
@@ -190,6 +192,7 @@ class Autopilot:
     custom_mode: int = 0
     outbox: list[tuple[int, str]] = field(default_factory=list)
     counters: dict[str, int] = field(default_factory=dict)
+    failsafe: bool = False  # a failsafe chose the mode, and no mode was commanded since
 
     def __post_init__(self) -> None:
         self.mode = self.personality.initial_mode
@@ -314,6 +317,7 @@ class Autopilot:
 
     def _disarm(self, text: str) -> None:
         self.armed = False
+        self.failsafe = False
         self._flying = False
         self._takeoff = False
         self._ramp = None
@@ -340,6 +344,7 @@ class Autopilot:
             self._count("mode_refused")
             return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
         self._enter(t, mode, custom_mode, s)
+        self.failsafe = False
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _enter(self, t: float, mode: Mode, custom_mode: int, s: VehicleState) -> None:
@@ -569,6 +574,7 @@ class Autopilot:
                 f"Failsafe: offboard signal lost, {self.personality.mode_name(action)}",
             )
             self._enter(t, action, self.personality.encode(action), s)
+            self.failsafe = True
         elif not self.personality.is_px4 and self._target is not None and not self._target_timed_out:
             moving = self._target.vel is not None or self._target.acc is not None
             if moving and age > lim.guided_timeout_s:

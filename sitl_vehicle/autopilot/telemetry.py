@@ -226,7 +226,13 @@ class Telemetry:
         )
         if ap.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = M.MAV_STATE_ACTIVE if ap.armed else M.MAV_STATE_STANDBY
+        status = (
+            M.MAV_STATE_STANDBY
+            if not ap.armed
+            else M.MAV_STATE_CRITICAL
+            if ap.failsafe
+            else M.MAV_STATE_ACTIVE
+        )
         return self.mav.heartbeat_encode(
             M.MAV_TYPE_QUADROTOR,
             ap.personality.autopilot_type,

@@ -17,6 +17,7 @@ from sitl_vehicle.autopilot.state_machine import (
     TargetOutcome,
     VehicleState,
 )
+from sitl_vehicle.autopilot.telemetry import Home, Telemetry
 from sitl_vehicle.dynamics.vehicle import Vehicle
 
 DT = 0.02
@@ -325,6 +326,11 @@ def test_px4_offboard_needs_a_setpoint_stream_and_fails_safe_when_it_stops():
     sim.run(0.3)
     assert sim.ap.mode is Mode.HOLD and sim.ap.counters["offboard_lost"] == 1
     assert any(t.startswith("Failsafe: offboard signal lost") for t in sim.texts())
+    # the failsafe's hold says CRITICAL, as PX4's does; a commanded one (a pilot's Hold) ACTIVE again
+    telemetry = Telemetry(mavlink.MAVLink(None), sim.stack, Home(47.0, 8.0, 488.0), uid=1)
+    assert sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_CRITICAL
+    assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 3) == ACCEPTED and sim.ap.mode is Mode.HOLD
+    assert not sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_ACTIVE
 
 
 def test_px4_hold_entered_at_speed_holds_where_the_position_loop_asks_that_speed():
