@@ -69,6 +69,7 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
@@ -319,16 +320,7 @@ class Agent:
             veh.send_setpoint(veh.tm.pos_ned.copy())
             self.log_pre(veh)
 
-        if kind.setpoints_before_mode:
-            t_end = time.monotonic() + self.wall(1.0)
-            veh.wait(lambda: time.monotonic() > t_end, self.wall(5.0), "setpoints flowing", every=hold_here)
-        self._retry(
-            "mode " + ("GUIDED" if kind.takeoff_by_command else "OFFBOARD"),
-            veh,
-            lambda: veh.set_mode(kind.guided),
-            hold_here,
-            lambda: veh.in_guided(),
-        )
+        self.enter_guided(veh, hold_here, stream_mission_s=1.0, timeout_mission=60.0)
         self._retry(
             "arming",
             veh,
@@ -435,6 +427,24 @@ class Agent:
         air = landed in airborne if landed else h > 1.0
         self.log.record(PreRecord(wall=now, pos=tuple(float(x) for x in pos), h=h, air=air))
 
+    def enter_guided(
+        self, veh: VehicleLink, keepalive: Callable[[], None], stream_mission_s: float, timeout_mission: float
+    ) -> None:
+        """Switch to GUIDED / OFFBOARD, calling ``keepalive`` (a hold setpoint) meanwhile; PX4 takes
+        OFFBOARD only with setpoints already flowing, so they flow ``stream_mission_s`` first."""
+        kind = veh.kind
+        if kind.setpoints_before_mode:
+            t_end = time.monotonic() + self.wall(stream_mission_s)
+            veh.wait(lambda: time.monotonic() > t_end, self.wall(5.0), "setpoints flowing", every=keepalive)
+        self._retry(
+            "mode " + ("GUIDED" if kind.takeoff_by_command else "OFFBOARD"),
+            veh,
+            lambda: veh.set_mode(kind.guided),
+            keepalive,
+            veh.in_guided,
+            timeout_mission=timeout_mission,
+        )
+
     def _retry(self, what, veh, attempt, keepalive, done, timeout_mission: float = 60.0) -> None:
         deadline = time.monotonic() + self.wall(timeout_mission)
         while True:
@@ -516,18 +526,8 @@ class Agent:
         the vehicle's state now."""
         here = veh.tm.pos_ned.copy()
         veh.send_setpoint(here)  # the vehicle coasts on its last setpoint until it hears this
-        if self.regain_guided:  # PX4 takes OFFBOARD only with setpoints already flowing
-            t_end = time.monotonic() + self.wall(0.5)
-            veh.wait(
-                lambda: time.monotonic() > t_end,
-                self.wall(5.0),
-                "setpoints flowing",
-                every=lambda: veh.send_setpoint(here),
-            )
-            self._retry(
-                "mode OFFBOARD", veh, lambda: veh.set_mode(veh.kind.guided), lambda: veh.send_setpoint(here),
-                lambda: veh.in_guided(), timeout_mission=5.0,
-            )  # fmt: skip
+        if self.regain_guided:
+            self.enter_guided(veh, lambda: veh.send_setpoint(here), stream_mission_s=0.5, timeout_mission=5.0)
             self.info("rejoining: back in OFFBOARD")
         self.rehearse()
         deadline = time.monotonic() + self.wall(self.args.start_timeout)
