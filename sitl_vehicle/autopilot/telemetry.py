@@ -226,13 +226,9 @@ class Telemetry:
         )
         if ap.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        status = (
-            M.MAV_STATE_STANDBY
-            if not ap.armed
-            else M.MAV_STATE_CRITICAL
-            if ap.failsafe
-            else M.MAV_STATE_ACTIVE
-        )
+        status = M.MAV_STATE_STANDBY
+        if ap.armed:  # a failsafe's mode: CRITICAL until a mode is commanded, as on PX4
+            status = M.MAV_STATE_CRITICAL if ap.failsafe else M.MAV_STATE_ACTIVE
         return self.mav.heartbeat_encode(
             M.MAV_TYPE_QUADROTOR,
             ap.personality.autopilot_type,
