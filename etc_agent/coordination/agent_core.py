@@ -180,12 +180,39 @@ class AgentCore:
     ) -> TickOutput:
         """Advance to mission time ``now`` with the vehicle's ENU position/velocity measured at mission
         time ``t_meas`` (default ``now``; the coordinator extrapolates it with the velocity).  Before
-        mission time 0: the run-up, no coordination."""
+        mission time 0: the run-up, no coordination.  The same as :meth:`begin`, the coordinator's
+        ``integrate`` and :meth:`finish` in turn (the in-process fleet integrates every agent's
+        coordinator in one batch between the two)."""
+        if now < 0.0:
+            return self.finish(now, position, velocity, t_meas)
+        self.begin(now, position, velocity, t_meas)
+        return self.finish(now, position, velocity, t_meas, self.coord.integrate(now))
+
+    def begin(
+        self, now: float, position: np.ndarray, velocity: np.ndarray, t_meas: float | None = None
+    ) -> None:
+        """From mission time 0 on, the first half of :meth:`step`: the coordinator loaded for a step to
+        ``now`` with the measurement."""
+        t_m = now if t_meas is None else t_meas
+        self.coord.begin(now, Measurement(t_m, tuple(position), tuple(velocity)))
+
+    def finish(
+        self,
+        now: float,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        t_meas: float | None = None,
+        integrated: tuple[int, bool] | None = None,
+    ) -> TickOutput:
+        """The rest of :meth:`step`, the coordinator's ``integrate`` having returned ``integrated``
+        (from mission time 0 on): the setpoint, the lead's learning, the packets to publish."""
         t_m = now if t_meas is None else t_meas
         if now < 0.0:
             out = TickOutput(self.setpoint(now))
         else:
-            res = self.coord.advance(now, Measurement(t_m, tuple(position), tuple(velocity)))
+            if integrated is None:
+                raise ValueError(f"finish at mission time {now} needs the coordinator's integrate")
+            res = self.coord.finish(now, *integrated)
             out = TickOutput(self.setpoint(), samples=res.samples)
         lead, c = self.lead, self.coord
         learns = lead is not None and lead.cfg.learns_at(now, self.starts_off_path)

@@ -186,24 +186,41 @@ class Coordinator:
     # -- the step ---------------------------------------------------------------------------------
     def advance(self, t_end: float, meas: Measurement) -> StepResult:
         """Integrate to ``t_end`` with the measurement ``meas`` (``flow.advance``); return the samples
-        taken and the transmissions to publish at ``t_end``."""
+        taken and the transmissions to publish at ``t_end``.  The same as :meth:`begin`, :meth:`integrate`
+        and :meth:`finish` in turn (a :class:`etc_agent.coordination.batch.CoordinatorBatch` integrates
+        many coordinators between their ``begin`` and ``finish`` in one compiled call)."""
+        self.begin(t_end, meas)
+        return self.finish(t_end, *self.integrate(t_end))
+
+    def begin(self, t_end: float, meas: Measurement) -> None:
+        """Load the compiled step's arrays with the state and ``meas`` for a step to ``t_end``."""
         self._meas = meas
-        out = StepResult()
         st, m, own = self._state, self._meas_arr, self.own
         st[flow.S_T], st[flow.S_GAMMA], st[flow.S_GAMMA_DOT] = self.t, self.gamma, self.gamma_dot
         st[flow.S_OWN], st[flow.S_OWN + 1], st[flow.S_OWN + 2] = own.t_k, own.gamma, own.gamma_dot
         m[0] = meas.t
         m[1:4] = meas.position
         m[4:7] = meas.velocity
-        done = False
-        while not done:
-            n, done = flow.advance(
-                st, float(t_end), m, self._est, self._nbrs, self._n_nbrs, self._law, self._pace, self._trig,
-                self._sched, self._path, self._jet, self._samples,
-            )  # fmt: skip
+
+    def integrate(self, t_end: float) -> tuple[int, bool]:
+        """``flow.advance`` on the loaded arrays: (samples written, reached ``t_end``)."""
+        return flow.advance(
+            self._state, float(t_end), self._meas_arr, self._est, self._nbrs, self._n_nbrs, self._law,
+            self._pace, self._trig, self._sched, self._path, self._jet, self._samples,
+        )  # fmt: skip
+
+    def finish(self, t_end: float, n: int, done: bool) -> StepResult:
+        """Take the ``n`` samples the compiled step wrote (integrating on while it stopped with its buffer
+        full, ``done`` False), read the state back, and return the step's samples and transmissions."""
+        out = StepResult()
+        while True:
             for k in range(n):
                 self.t, self.gamma, self.gamma_dot = (float(x) for x in self._samples[k])
                 out.samples.append(self._take_sample(self.t))
+            if done:
+                break
+            n, done = self.integrate(t_end)
+        st = self._state
         self.t, self.gamma, self.gamma_dot = (
             float(st[flow.S_T]),
             float(st[flow.S_GAMMA]),

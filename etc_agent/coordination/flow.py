@@ -143,3 +143,42 @@ def advance(state, t_end, meas, est, nbrs, n_nbrs, law, pace, trig, sched, path,
         d = digraph_slot(kind, n_digraphs, schedule_index(kind, slot_s, times, t))
         state[S_GAMMA_DDOT], state[S_ALPHA] = rhs(t, g, gd, d, meas, est, nbrs, n_nbrs, law, pace, path, jet)
     return n, done
+
+
+@kernel
+def advance_rows(
+    states,
+    t_end,
+    meas,
+    est,
+    nbrs,
+    n_nbrs,
+    law,
+    pace,
+    trig,
+    sched,
+    p,
+    taylor,
+    comb,
+    k,
+    mk,
+    p_at,
+    taylor_at,
+    t0,
+    inv_dt,
+    jet,
+    samples,
+    n_out,
+    done_out,
+):  # noqa: ANN001, ANN201
+    """:func:`advance` for every row ``i`` (agent ``i`` of a batch): its arrays are rows of the batch's
+    (``states[i]``, ``meas[i]``, ...), its path's control points rows ``p_at[i] .. p_at[i + 1] - 1`` of
+    ``p`` (and ``comb``, ``k``, ``mk``), its Taylor rows ``taylor_at[i] ..`` of ``taylor``; the pace and
+    the schedule are the fleet's.  ``(n, done)`` of row ``i`` go to ``n_out[i]``, ``done_out[i]``."""
+    for i in range(states.shape[0]):
+        a, b, c = p_at[i], p_at[i + 1], taylor_at[i]
+        path = (p[a:b], taylor[c : taylor_at[i + 1]], comb[a:b], k[a:b], mk[a:b], t0[i], inv_dt[i])
+        n_out[i], done_out[i] = advance(
+            states[i], t_end, meas[i], est[i], nbrs[i], n_nbrs[i], law[i], pace, trig[i], sched, path, jet[i],
+            samples[i],
+        )  # fmt: skip

@@ -5,8 +5,10 @@ One tick of ``dt`` mission seconds:
 
 1. every vehicle model advances to ``t`` following the setpoint it was last given;
 2. the gate's deliveries due by ``t`` are handed to their receivers (``AgentCore.on_packet``);
-3. every agent steps to ``t`` with its vehicle's measured state, the packets it publishes go to the
-   gate (``GateCore.on_packet`` at arrival time ``t``) and its setpoint to its vehicle.
+3. every agent steps to ``t`` with its vehicle's measured state (``AgentCore.begin``, every coordinator
+   integrated in one compiled call, ``CoordinatorBatch``, then ``AgentCore.finish``), the packets it
+   publishes go to the gate (``GateCore.on_packet`` at arrival time ``t``) and its setpoint to its
+   vehicle.
 
 A packet is thus seen by its receiver at the next tick: the in-process fleet has a transport delay of one
 tick (the agent's loop period, 20 ms at 50 Hz, by default) on top of the gate's own models, like a
@@ -22,6 +24,7 @@ from typing import Protocol
 import numpy as np
 
 from etc_agent.coordination.agent_core import AgentCore, SetpointENU, loop_period_s
+from etc_agent.coordination.batch import CoordinatorBatch
 from etc_agent.coordination.setpoint_limits import drag_param_names, param_names
 from etc_agent.records.agent_log import AgentLog, EndRecord
 from etc_agent.records.summary import Trace, summarize
@@ -124,15 +127,24 @@ def run_inprocess(
         vehicles[vid].command(a.setpoint(k0 * dt), k0 * dt)
     steps = int(round(t_stop / dt))
     advance = advance_all(vehicles)
+    batch = CoordinatorBatch([a.coord for a in agents.values()])
+    models = [vehicles[vid] for vid in agents]
+    before_zero = [None] * len(models)
     for k in range(k0 + 1, steps + 1):
         t = k * dt
         advance(t)
         for d in gate.due(t):
             agents[d.dest].on_packet(d.data, t)
-        for vid, a in agents.items():
-            pos, vel = vehicles[vid].state()
-            out = a.step(t, pos, vel)
-            vehicles[vid].command(out.setpoint, t)
+        states = [m.state() for m in models]
+        integrated = before_zero
+        if t >= 0.0:
+            for a, (pos, vel) in zip(agents.values(), states, strict=True):
+                a.begin(t, pos, vel)
+            integrated = batch.integrate(t)
+        ticks = zip(agents.items(), models, states, integrated, strict=True)
+        for (vid, a), model, (pos, vel), flows in ticks:
+            out = a.finish(t, pos, vel, None, flows)
+            model.command(out.setpoint, t)
             for data in out.packets:
                 gate.on_packet(vid, data, t)
             if logs is not None:
