@@ -85,8 +85,8 @@ def bezier_into(
     inv_dt: float, t: float, out: np.ndarray,
 ) -> None:  # fmt: skip
     """``out = p(t)`` for the curve with control points ``p`` over ``[t0, t0 + 1 / inv_dt]``: the end points
-    exactly, the Taylor form about the middle with coefficients ``taylor`` (when it has rows), else the
-    Bernstein form (``comb_k`` = C(m, k), ``k`` = 0..m, ``mk`` = m - k, as floats)."""
+    exactly, the Taylor form about the middle with coefficients ``taylor`` by Horner's scheme (when it
+    has rows), else the Bernstein form (``comb_k`` = C(m, k), ``k`` = 0..m, ``mk`` = m - k, as floats)."""
     s = (t - t0) * inv_dt
     d = p.shape[1]
     if s == 0.0 or s == 1.0:  # the end points exactly, as the Bernstein form gives them
@@ -94,14 +94,16 @@ def bezier_into(
         for c in range(d):
             out[c] = p[row, c]
         return
-    out[:d] = 0.0
-    if taylor.shape[0] > 0:
+    if taylor.shape[0] > 0:  # Horner's scheme in x = s - 1/2
         x = s - 0.5
-        for j in range(taylor.shape[0]):
-            w = x ** k[j]
-            for c in range(d):
-                out[c] += w * taylor[j, c]
+        top = taylor.shape[0] - 1
+        for c in range(d):
+            acc = taylor[top, c]
+            for j in range(top - 1, -1, -1):
+                acc = acc * x + taylor[j, c]
+            out[c] = acc
         return
+    out[:d] = 0.0
     for j in range(p.shape[0]):
         w = comb_k[j] * s ** k[j] * (1.0 - s) ** mk[j]
         for c in range(d):
