@@ -80,6 +80,12 @@ class TickOutput:
     sent: list[Packet] = field(default_factory=list)
     samples: list[Sample] = field(default_factory=list)
 
+    def path_error(self, position: np.ndarray) -> np.ndarray:
+        """e_PF = p - p_d(gamma) of the measured ``position`` (``p_d(gamma)``: the setpoint's ``on_path``
+        point, the plan's point at the tick's gamma)."""
+        assert self.setpoint.on_path is not None
+        return np.asarray(position, dtype=float) - self.setpoint.on_path[0]
+
 
 def desired_path(scenario: Scenario, vid: int) -> Bezier:
     """p_d,i over [0, t_f] from the scenario's control points."""
@@ -247,10 +253,14 @@ class AgentCore:
             return SetpointENU(end, np.zeros(3), np.zeros(3), on_path=(end, np.zeros(3)))
         here = self.jet(g)
         j = self.jet(min(g + lead_s * gd, self.scenario.t_f)) if lead_s else here
-        v = j[3:6]
+        ve, vn, vu, ae, an, au = j[3:9].tolist()  # pd', pd'' (a tick's hot path: plain floats)
         gdd_ff = feedforward_gdd(self.feedforward, gdd, c.alpha)
         rate = 0.0 if self.lead is None else self.lead.rate  # tau': the lead moves the setpoint too
-        vel, acc, clipped = bound(v * gd * (1.0 + rate), j[6:9] * gd * gd + v * gdd_ff, self.limits)
+        vel, acc, clipped = bound(
+            (ve * gd * (1.0 + rate), vn * gd * (1.0 + rate), vu * gd * (1.0 + rate)),
+            (ae * gd * gd + ve * gdd_ff, an * gd * gd + vn * gdd_ff, au * gd * gd + vu * gdd_ff),
+            self.limits,
+        )
         if clipped:
             self.counters["clipped_setpoints"] += 1
         acc = self.drag.compensate(vel, acc)
