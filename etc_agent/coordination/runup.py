@@ -15,6 +15,7 @@ With ``v0 = 0`` there is no run-up: ``T = 0`` and the ready point is ``p0``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -25,14 +26,16 @@ class RunUp:
     v0: np.ndarray
     accel: float = 2.0
 
-    @property
+    @cached_property
     def duration(self) -> float:
         speed = float(np.linalg.norm(self.v0))
         return speed / self.accel if speed > 0 else 0.0
 
-    @property
+    @cached_property
     def ready_point(self) -> np.ndarray:
-        return self.p0 - self.v0 * self.duration / 2.0
+        point = self.p0 - self.v0 * self.duration / 2.0
+        point.flags.writeable = False  # computed once and shared
+        return point
 
     def setpoint(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, acceleration) at mission time ``t``: hover at the ready point before the
