@@ -156,7 +156,7 @@ def run_inprocess(
             if keep_samples:
                 samples[vid].extend(out.samples)
             c = a.coord
-            tr.add(t, c.gamma, c.gamma_dot, pos, pos - a.path(c.gamma), out.setpoint.acc)
+            tr.add(t, c.gamma, c.gamma_dot, pos, out.path_error(pos), out.setpoint.acc)
         if on_tick is not None:
             on_tick(t, agents)
     for vid, a in agents.items():
@@ -220,7 +220,11 @@ class SitlVehicleModel:
             self.t = t
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.frame.position_to_enu(self.v.position_ned), self.frame.vector_to_enu(self.v.velocity_ned)
+        # LocalFrame's conversions on plain floats (the same arithmetic; a tick's hot path)
+        oe, on, ou = self._origin
+        pn, pe, pd = self.v.position_ned.tolist()
+        vn, ve, vd = self.v.velocity_ned.tolist()
+        return np.array((oe + pe, on + pn, ou + -pd)), np.array((ve, vn, -vd))
 
     def command(self, sp: SetpointENU, t: float) -> None:
         # LocalFrame's conversions on plain floats (the same arithmetic; a tick's hot path)

@@ -389,7 +389,7 @@ class AgentLog:
                 gamma_ddot=c.gamma_ddot,
                 alpha=c.alpha,
                 pos=tuple(float(x) for x in pos),
-                e_pf=tuple(float(x) for x in (pos - core.path(c.gamma))),
+                e_pf=tuple(out.path_error(pos).tolist()),
                 acc=tuple(float(x) for x in out.setpoint.acc),
                 lead=0.0 if core.lead is None else float(core.lead.lead_s),
                 est={j: c.estimate_of(j, now) for j in core.scenario.schedule.in_neighbours(core.vid, now)},

@@ -64,9 +64,14 @@ class Trace:
         self.t.append(t)
         self.gamma.append(gamma)
         self.gamma_dot.append(gamma_dot)
-        self.position.append(tuple(map(float, position)))
-        self.e_pf.append(tuple(map(float, e_pf)))
-        self.acc_cmd.append(tuple(map(float, acc_cmd)))
+        self.position.append(_floats(position))
+        self.e_pf.append(_floats(e_pf))
+        self.acc_cmd.append(_floats(acc_cmd))
+
+
+def _floats(x) -> tuple[float, ...]:  # noqa: ANN001
+    """A vector as a tuple of Python floats (an array's ``tolist``, a tick's hot path)."""
+    return tuple(x.tolist()) if isinstance(x, np.ndarray) else tuple(map(float, x))
 
 
 _opt_real = optional(real)
