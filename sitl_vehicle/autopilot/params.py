@@ -150,7 +150,7 @@ class Limits:
     landed_disarm_s: float  # disarm this long after touching down
     default_takeoff_alt: float  # takeoff altitude when the command leaves it out (PX4 MIS_TAKEOFF_ALT)
     rtl_alt: float  # minimum return altitude, m
-    offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (3 RTL, 4 land, others hold)
+    offboard_loss_action: int  # PX4 COM_OBL_RC_ACT (personality.px4_offboard_loss_mode)
     hold_lead_s: float = 0.0  # PX4: a hold entered at speed v holds v times this ahead (1 / MPC_XY_P, capped)
 
 

@@ -100,10 +100,30 @@ _PX4_NAMES = {
     Mode.LAND: "Land",
 }
 
+#: PX4's own names of the stick modes (a hold in POSCTL is "Position", not "Hold").
+_PX4_MAIN_NAMES = {
+    (PX4_MAIN_MANUAL, 0): "Manual",
+    (PX4_MAIN_ALTCTL, 0): "Altitude",
+    (PX4_MAIN_POSCTL, 0): "Position",
+    (PX4_MAIN_STABILIZED, 0): "Stabilized",
+}
+
 
 def px4_custom_mode(main: int, sub: int = 0) -> int:
     """PX4 ``custom_mode``: main mode in byte 2, sub mode in byte 3 (px4_custom_mode.h union)."""
     return (main & 0xFF) << 16 | (sub & 0xFF) << 24
+
+
+def px4_offboard_loss_mode(action: int) -> tuple[Mode, int]:
+    """The mode and ``custom_mode`` PX4's offboard-loss failsafe switches to for COM_OBL_RC_ACT
+    ``action``: 0 Position (POSCTL, a position hold: PX4's default), 1 Altitude, 2 Manual (no sticks
+    here: both hold when airborne), 3 Return, 4 Land, 5 and the rest Hold (AUTO.LOITER; PX4's terminate
+    and disarm are not simulated)."""
+    stick = {0: (PX4_MAIN_POSCTL, 0), 1: (PX4_MAIN_ALTCTL, 0), 2: (PX4_MAIN_MANUAL, 0)}.get(action)
+    if stick is not None:
+        return _PX4_MODES[stick], px4_custom_mode(*stick)
+    mode = {3: Mode.RTL, 4: Mode.LAND}.get(action, Mode.HOLD)
+    return mode, px4_custom_mode(*_PX4_ENCODING[mode])
 
 
 def px4_split(custom_mode: int) -> tuple[int, int]:
@@ -135,12 +155,14 @@ class Personality:
         """Mode at boot: STABILIZE on ArduCopter; PX4 boots in HOLD (AUTO.LOITER) when it has a position."""
         return Mode.HOLD if self.is_px4 else Mode.MANUAL
 
-    def encode(self, mode: Mode, copter_number: int | None = None) -> int:
-        """HEARTBEAT ``custom_mode`` of ``mode`` (``copter_number``: the exact ArduCopter number selected)."""
+    def encode(self, mode: Mode, selected: int | None = None) -> int:
+        """HEARTBEAT ``custom_mode`` of ``mode``: ``selected`` (the exact ``custom_mode`` chosen, an
+        ArduCopter number or a PX4 main / sub pair, as POSCTL for a hold) when it names ``mode``, else the
+        mode's own."""
+        if selected is not None and self.decode(selected) == mode:
+            return int(selected)
         if self.is_px4:
             return px4_custom_mode(*_PX4_ENCODING[mode])
-        if copter_number is not None and _COPTER_MODES.get(copter_number) == mode:
-            return copter_number
         return _COPTER_NUMBER[mode]
 
     def decode(self, custom_mode: int) -> Mode | None:
@@ -161,5 +183,5 @@ class Personality:
     def mode_name(self, mode: Mode, custom_mode: int | None = None) -> str:
         """Human name as the real autopilot prints it."""
         if self.is_px4:
-            return _PX4_NAMES[mode]
+            return _PX4_MAIN_NAMES.get(px4_split(self.encode(mode, custom_mode)), _PX4_NAMES[mode])
         return _COPTER_NAMES.get(self.encode(mode, custom_mode), mode.value.upper())

@@ -29,10 +29,11 @@ Rules implemented (ArduCopter 4.x behaviour unless marked PX4):
   velocity/acceleration target brakes and holds.
 * PX4 OFFBOARD: the switch is refused unless the offboard signal is present (a setpoint within the last
   ``OFFBOARD_SIGNAL_S`` = 0.5 s, i.e. at least 2 Hz); in OFFBOARD, once no setpoint came for COM_OF_LOSS_T
-  seconds the failsafe switches to AUTO.LOITER (COM_OBL_RC_ACT 3: RTL, 4: LAND) with a STATUSTEXT, and the
-  HEARTBEAT reports MAV_STATE_CRITICAL until a mode is commanded (``Autopilot.failsafe``), as PX4 does
-  while a failsafe holds (PX4 v1.15 SIH: POSCTL, CRITICAL; a commanded Hold: ACTIVE).  A PX4 hold entered
-  at speed ``v`` holds ``v / MPC_XY_P`` ahead (``Autopilot._stopping_point``).
+  seconds the failsafe switches to the mode COM_OBL_RC_ACT names (``px4_offboard_loss_mode``: by default
+  0, Position, POSCTL holding, as PX4 v1.15 SIH does) with a STATUSTEXT, and the HEARTBEAT reports
+  MAV_STATE_CRITICAL until a mode is commanded (``Autopilot.failsafe``), as PX4 does while a failsafe
+  holds (a commanded Hold: ACTIVE).  A PX4 hold entered at speed ``v`` holds ``v / MPC_XY_P`` ahead
+  (``Autopilot._stopping_point``).
 * LAND descends at WPNAV_SPEED_DN above 10 m and LAND_SPEED below (PX4 MPC_LAND_SPEED); RTL returns at
   the current altitude (at least RTL_ALT) at WPNAV_SPEED and then lands.
 """
@@ -49,7 +50,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_vehicle.autopilot.params import ParamTable
-from sitl_vehicle.autopilot.personality import Mode, Personality
+from sitl_vehicle.autopilot.personality import Mode, Personality, px4_offboard_loss_mode
 from sitl_vehicle.dynamics.vehicle import Setpoint, Vehicle
 
 FORCE_ARM_MAGIC = 21196  # param2 of MAV_CMD_COMPONENT_ARM_DISARM: force (dis)arm
@@ -568,12 +569,12 @@ class Autopilot:
         age = t - self._last_target_t
         if self.personality.is_px4 and age > lim.guided_timeout_s:
             self._count("offboard_lost")
-            action = {3: Mode.RTL, 4: Mode.LAND}.get(lim.offboard_loss_action, Mode.HOLD)
+            action, number = px4_offboard_loss_mode(lim.offboard_loss_action)
             self._say(
                 mavlink.MAV_SEVERITY_CRITICAL,
-                f"Failsafe: offboard signal lost, {self.personality.mode_name(action)}",
+                f"Failsafe: offboard signal lost, {self.personality.mode_name(action, number)}",
             )
-            self._enter(t, action, self.personality.encode(action), s)
+            self._enter(t, action, number, s)
             self.failsafe = True
         elif not self.personality.is_px4 and self._target is not None and not self._target_timed_out:
             moving = self._target.vel is not None or self._target.acc is not None

@@ -9,7 +9,13 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from sitl_vehicle.autopilot.params import ParamTable
-from sitl_vehicle.autopilot.personality import Mode, Personality, px4_custom_mode, px4_split
+from sitl_vehicle.autopilot.personality import (
+    Mode,
+    Personality,
+    px4_custom_mode,
+    px4_offboard_loss_mode,
+    px4_split,
+)
 from sitl_vehicle.autopilot.state_machine import (
     Autopilot,
     AutopilotConfig,
@@ -324,13 +330,28 @@ def test_px4_offboard_needs_a_setpoint_stream_and_fails_safe_when_it_stops():
     sim.run(0.35)
     assert sim.ap.mode is Mode.GUIDED  # COM_OF_LOSS_T = 0.5 s (PX4 SITL's) not yet over
     sim.run(0.3)
+    # COM_OBL_RC_ACT 0 (PX4's default): Position, a hold in POSCTL, as PX4 v1.15 SIH leaves OFFBOARD
     assert sim.ap.mode is Mode.HOLD and sim.ap.counters["offboard_lost"] == 1
-    assert any(t.startswith("Failsafe: offboard signal lost") for t in sim.texts())
+    assert sim.ap.custom_mode == px4_custom_mode(3, 0)
+    assert "Failsafe: offboard signal lost, Position" in sim.texts()
     # the failsafe's hold says CRITICAL, as PX4's does; a commanded one (a pilot's Hold) ACTIVE again
     telemetry = Telemetry(mavlink.MAVLink(None), sim.stack, Home(47.0, 8.0, 488.0), uid=1)
     assert sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_CRITICAL
     assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 3) == ACCEPTED and sim.ap.mode is Mode.HOLD
     assert not sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_ACTIVE
+    assert sim.ap.custom_mode == px4_custom_mode(4, 3)
+    # a Position commanded is reported as one (it holds as the Hold does)
+    assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 3, 0) == ACCEPTED and sim.ap.mode is Mode.HOLD
+    assert sim.ap.custom_mode == px4_custom_mode(3, 0)
+
+
+@pytest.mark.parametrize(
+    ("action", "mode", "main", "sub"),
+    [(0, Mode.HOLD, 3, 0), (1, Mode.MANUAL, 2, 0), (2, Mode.MANUAL, 1, 0), (3, Mode.RTL, 4, 5),
+     (4, Mode.LAND, 4, 6), (5, Mode.HOLD, 4, 3), (7, Mode.HOLD, 4, 3)],
+)  # fmt: skip
+def test_px4_offboard_loss_goes_where_com_obl_rc_act_says(action, mode, main, sub):
+    assert px4_offboard_loss_mode(action) == (mode, px4_custom_mode(main, sub))
 
 
 def test_px4_hold_entered_at_speed_holds_where_the_position_loop_asks_that_speed():
