@@ -200,7 +200,8 @@ class AgentCore:
         """From mission time 0 on, the first half of :meth:`step`: the coordinator loaded for a step to
         ``now`` with the measurement."""
         t_m = now if t_meas is None else t_meas
-        self.coord.begin(now, Measurement(t_m, tuple(position), tuple(velocity)))
+        p, v = np.asarray(position, dtype=float).tolist(), np.asarray(velocity, dtype=float).tolist()
+        self.coord.begin(now, Measurement(t_m, tuple(p), tuple(v)))
 
     def finish(
         self,
@@ -223,9 +224,18 @@ class AgentCore:
         lead, c = self.lead, self.coord
         learns = lead is not None and lead.cfg.learns_at(now, self.starts_off_path)
         if learns and self._t_last is not None and not c.arrived and not out.setpoint.clipped:
-            here = np.asarray(position, dtype=float) + np.asarray(velocity, dtype=float) * (now - t_m)
             p_plan, v_plan = out.setpoint.on_path  # pd(gamma), pd'(gamma) gamma' (or the run-up's)
-            lead.update(now - self._t_last, here - p_plan, v_plan, 1.0)
+            s = now - t_m  # the measurement extrapolated to now, against the plan (plain floats)
+            e_pf = [
+                p + v * s - q
+                for p, v, q in zip(
+                    np.asarray(position, dtype=float).tolist(),
+                    np.asarray(velocity, dtype=float).tolist(),
+                    p_plan.tolist(),
+                    strict=True,
+                )
+            ]
+            lead.update(now - self._t_last, e_pf, v_plan.tolist(), 1.0)
         elif lead is not None:
             lead.hold()
         self._t_last = now
