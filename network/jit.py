@@ -67,6 +67,12 @@ numba.config.CACHE_DIR = _cache_dir()
 F = TypeVar("F", bound=Callable)
 
 
-def kernel(fn: F) -> F:
-    """``fn`` compiled by numba (nopython, cached on disk, no fast-math)."""
-    return numba.njit(cache=True, nogil=True)(fn)
+def kernel(fn: F | None = None, *, inline: bool = False) -> F | Callable[[F], F]:
+    """``fn`` compiled by numba (nopython, cached on disk, no fast-math); ``@kernel(inline=True)``: also
+    compiled into every kernel that calls it (numba's ``inline="always"``), for a small function called
+    in an inner loop, whose array arguments would otherwise be passed and reference-counted at each call
+    (the same operations either way)."""
+    options = {"cache": True, "nogil": True, **({"inline": "always"} if inline else {})}
+    if fn is None:
+        return lambda f: numba.njit(**options)(f)
+    return numba.njit(**options)(fn)

@@ -33,7 +33,7 @@ STATE_SIZE = 8
 L_A, L_B, L_ETA, L_K, L_TF, L_SUBSTEP, L_EVENT_TOL = range(7)
 
 
-@kernel
+@kernel(inline=True)
 def rhs(t, g, gd, d, meas, est, nbrs, n_nbrs, law, pace, path, jet):  # noqa: ANN001, ANN201
     """(gamma'', alpha) at ``t`` for ``(gamma, gamma') = (g, gd)`` with the in-neighbours of digraph
     ``d``: eq. alpha on the extrapolated measurement and eq. dyn1 on the closed-form estimates."""

@@ -79,7 +79,7 @@ def _taylor_coefficients(p: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-@kernel
+@kernel(inline=True)
 def bezier_into(
     p: np.ndarray, taylor: np.ndarray, comb_k: np.ndarray, k: np.ndarray, mk: np.ndarray, t0: float,
     inv_dt: float, t: float, out: np.ndarray,
