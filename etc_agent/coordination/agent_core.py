@@ -241,12 +241,13 @@ class AgentCore:
         self._t_last = now
         if now < 0.0:
             return out
+        if res.samples:
+            self.counters["samples"] += len(res.samples)
         for tx in res.transmissions:
             p = Packet(tx.sample, tx.t_send, tx.dest, tx.kind)
             out.sent.append(p)
             out.packets.append(encode(p))
-        self.counters["samples"] += len(res.samples)
-        self.counters["transmissions"] += len(out.packets)
+            self.counters["transmissions"] += 1
         return out
 
     def setpoint(self, now: float | None = None) -> SetpointENU:
