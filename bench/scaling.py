@@ -10,9 +10,9 @@ log(wall) against log(N).  Processes: each N in turn at speedup 1 until the agen
 periods (40 ms mission) at p99 or the run fails; with the share of gaps over 2 periods and the lowest
 vehicle clock ratio any agent measured (the SITL's simulated time against the mission clock).
 ``--quick``: N = 5, 10, 20 in process, 5 and 8 as processes.  ``--baseline REF``: the in-process figures
-of git revision REF too, measured in turns with the working tree (``bench/baseline.py``), side by side
-with the ratio; real-time factors by CPU time (the figure a loaded machine disturbs least) beside the
-wall-time ones.
+of git revision REF too, measured in turns with the working tree (``bench/baseline.py``, ``--rounds``
+turns, the best of each side kept), side by side with the ratio; real-time factors by CPU time (the
+figure a loaded machine disturbs least) beside the wall-time ones.
 """
 
 from __future__ import annotations
@@ -53,6 +53,9 @@ def main() -> int:
         "--baseline", metavar="REF", help="in-process figures of git revision REF too (e.g. main)"
     )
     ap.add_argument("--skip-processes", action="store_true")
+    ap.add_argument(
+        "--rounds", type=int, default=2, help="turns of baseline and tree per N in process (best kept)"
+    )
     args = ap.parse_args()
     n_in = [5, 10, 20] if args.quick else ints(args.n)
     n_proc = [] if args.skip_processes else ([5, 8] if args.quick else ints(args.process_n))
@@ -60,7 +63,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_scaling_") as tmp, Trees(args.baseline) as trees:
         folder = Path(tmp)
         for n in n_in:
-            b, a = inprocess(trees, generated(n, folder), "sitl", 1, repeat=1)
+            b, a = inprocess(trees, generated(n, folder), "sitl", args.rounds, repeat=1)
             walls.append(a["wall_s"])
             rows.append(
                 [
@@ -99,6 +102,9 @@ def main() -> int:
         if len(n_in) >= 2:
             slope = np.polyfit(np.log(n_in), np.log(walls), 1)[0]
             print(f"\nwall time grows as N^{slope:.2f}")
+        if not n_proc:
+            print(machine_note())
+            return 0
         prow, held = [], None
         for n in n_proc:
             path = generated(n, folder)
