@@ -31,7 +31,7 @@ class Mode(enum.Enum):
     MANUAL = "manual"  # STABILIZE / ALT_HOLD / POSCTL...: no stick input here, so it holds when airborne
     GUIDED = "guided"  # ArduCopter GUIDED, PX4 OFFBOARD: follows SET_POSITION_TARGET_LOCAL_NED
     TAKEOFF = "takeoff"  # PX4 AUTO.TAKEOFF (ArduCopter takes off inside GUIDED)
-    HOLD = "hold"  # ArduCopter LOITER / BRAKE / POSHOLD, PX4 AUTO.LOITER
+    HOLD = "hold"  # ArduCopter LOITER / BRAKE / POSHOLD, PX4 AUTO.LOITER (Hold) / POSCTL (Position)
     RTL = "rtl"  # return to home at the current altitude, then land
     LAND = "land"
 
@@ -116,12 +116,11 @@ def px4_custom_mode(main: int, sub: int = 0) -> int:
 
 def px4_offboard_loss_mode(action: int) -> tuple[Mode, int]:
     """The mode and ``custom_mode`` PX4's offboard-loss failsafe switches to for COM_OBL_RC_ACT
-    ``action``: 0 Position (POSCTL, a position hold: PX4's default), 1 Altitude, 2 Manual (no sticks
-    here: both hold when airborne), 3 Return, 4 Land, 5 and the rest Hold (AUTO.LOITER; PX4's terminate
+    ``action``: 0 Position (POSCTL, a position hold: PX4's default, as PX4 v1.15 SIH enters it), 3 Return,
+    4 Land, any other Hold (AUTO.LOITER: Altitude and Manual need sticks this SITL has not, terminate
     and disarm are not simulated)."""
-    stick = {0: (PX4_MAIN_POSCTL, 0), 1: (PX4_MAIN_ALTCTL, 0), 2: (PX4_MAIN_MANUAL, 0)}.get(action)
-    if stick is not None:
-        return _PX4_MODES[stick], px4_custom_mode(*stick)
+    if action == 0:
+        return Mode.HOLD, px4_custom_mode(PX4_MAIN_POSCTL)
     mode = {3: Mode.RTL, 4: Mode.LAND}.get(action, Mode.HOLD)
     return mode, px4_custom_mode(*_PX4_ENCODING[mode])
 

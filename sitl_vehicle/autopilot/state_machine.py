@@ -349,10 +349,12 @@ class Autopilot:
         return mavlink.MAV_RESULT_ACCEPTED
 
     def _enter(self, t: float, mode: Mode, custom_mode: int, s: VehicleState) -> None:
-        """Enter ``mode`` (already allowed) and set up its guidance."""
-        changed = mode is not self.mode
+        """Enter ``mode`` (already allowed) and set up its guidance; one of its forms (PX4's Position and
+        Hold are both a hold) entered from another is a change too."""
+        number = self.personality.encode(mode, custom_mode)
+        changed = mode is not self.mode or number != self.custom_mode
         self.mode = mode
-        self.custom_mode = self.personality.encode(mode, custom_mode)
+        self.custom_mode = number
         if not changed:
             return
         self._ramp = None

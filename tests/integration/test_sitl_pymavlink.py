@@ -39,7 +39,7 @@ ARM_DISARM, TAKEOFF, SET_MODE = M.MAV_CMD_COMPONENT_ARM_DISARM, M.MAV_CMD_NAV_TA
 ACCEPTED, REJECTED = M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_TEMPORARILY_REJECTED
 AUTOPILOT1, LOCAL_NED = M.MAV_COMP_ID_AUTOPILOT1, M.MAV_FRAME_LOCAL_NED
 #: PX4 custom modes (main mode in byte 2, sub mode in byte 3): AUTO.LOITER, AUTO.TAKEOFF, OFFBOARD.
-PX4_LOITER, PX4_TAKEOFF, PX4_OFFBOARD = 0x03040000, 0x02040000, 0x00060000
+PX4_LOITER, PX4_TAKEOFF, PX4_OFFBOARD, PX4_POSCTL = 0x03040000, 0x02040000, 0x00060000, 0x00030000
 
 
 def _fly_north(m, alt: float, speed: float, sim_seconds: float) -> tuple[float, float, object]:
@@ -192,10 +192,11 @@ def test_px4_offboard_flight(tmp_path):
         assert -0.3 < x_target - x < 1.2, (x_target, x)
         assert hb.custom_mode == PX4_OFFBOARD and hb.base_mode & ARMED  # still OFFBOARD
 
-        # stop streaming: after COM_OF_LOSS_T the failsafe puts it in Hold and it brakes
+        # stop streaming: after COM_OF_LOSS_T the failsafe puts it in Position (POSCTL, COM_OBL_RC_ACT 0,
+        # as PX4 v1.15 SIH does) and it brakes
         st = wait_for(m, lambda st: st.text.startswith("Failsafe"), "STATUSTEXT", 3.0)
-        assert st is not None
-        assert wait_for(m, lambda hb: hb.custom_mode == PX4_LOITER, "HEARTBEAT", 2.0) is not None
+        assert st is not None and st.text == "Failsafe: offboard signal lost, Position", st.text
+        assert wait_for(m, lambda hb: hb.custom_mode == PX4_POSCTL, "HEARTBEAT", 2.0) is not None
         x_stop = _settled_x(m)
         assert x_target < x_stop < x_target + 8.0, (x_target, x_stop)
 

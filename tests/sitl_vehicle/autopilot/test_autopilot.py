@@ -339,15 +339,16 @@ def test_px4_offboard_needs_a_setpoint_stream_and_fails_safe_when_it_stops():
     assert sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_CRITICAL
     assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 3) == ACCEPTED and sim.ap.mode is Mode.HOLD
     assert not sim.ap.failsafe and telemetry.heartbeat().system_status == mavlink.MAV_STATE_ACTIVE
-    assert sim.ap.custom_mode == px4_custom_mode(4, 3)
-    # a Position commanded is reported as one (it holds as the Hold does)
+    assert sim.ap.custom_mode == px4_custom_mode(4, 3) and "Mode Hold" in sim.texts()
+    # a Position commanded is reported as one (it holds as the Hold does); the same again is no change
     assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 3, 0) == ACCEPTED and sim.ap.mode is Mode.HOLD
-    assert sim.ap.custom_mode == px4_custom_mode(3, 0)
+    assert sim.ap.custom_mode == px4_custom_mode(3, 0) and "Mode Position" in sim.texts()
+    assert sim.cmd(mavlink.MAV_CMD_DO_SET_MODE, 1, 3, 0) == ACCEPTED and sim.texts() == []
 
 
 @pytest.mark.parametrize(
     ("action", "mode", "main", "sub"),
-    [(0, Mode.HOLD, 3, 0), (1, Mode.MANUAL, 2, 0), (2, Mode.MANUAL, 1, 0), (3, Mode.RTL, 4, 5),
+    [(0, Mode.HOLD, 3, 0), (1, Mode.HOLD, 4, 3), (2, Mode.HOLD, 4, 3), (3, Mode.RTL, 4, 5),
      (4, Mode.LAND, 4, 6), (5, Mode.HOLD, 4, 3), (7, Mode.HOLD, 4, 3)],
 )  # fmt: skip
 def test_px4_offboard_loss_goes_where_com_obl_rc_act_says(action, mode, main, sub):
