@@ -12,14 +12,14 @@ from tests.paths import PAPER
 DT = 0.02
 
 
-def fly(scenario, comm: str, batched: bool, t_end: float = 8.0):
+def fly(scenario, comm: str, batched: bool):
     """Every agent on a prescribed wobble about its path (the same inputs either way), each tick's
     packets handed to their receivers at the next tick; a row per agent and tick (kind 0: the
     coordination state and the setpoint's acceleration) and per sample taken (kind 1)."""
     agents = {v.id: AgentCore(scenario, v.id, comm) for v in scenario.vehicles}
     batch = CoordinatorBatch([a.coord for a in agents.values()]) if batched else None
     history, inbox = [], []
-    for k in range(1, int(round(t_end / DT)) + 1):
+    for k in range(1, int(round((scenario.t_f + 1.0) / DT)) + 1):
         t = k * DT
         for dest, data in inbox:
             agents[dest].on_packet(data, t)
@@ -39,9 +39,9 @@ def fly(scenario, comm: str, batched: bool, t_end: float = 8.0):
             c = a.coord
             history.append((0, vid, t, c.gamma, c.gamma_dot, c.gamma_ddot, c.alpha, *out.setpoint.acc))
             history.extend((1, vid, s.t_k, s.gamma, s.gamma_dot, s.seq, 0, 0, 0, 0) for s in out.samples)
-            for p in out.sent:
+            for p, data in zip(out.sent, out.packets, strict=True):
                 receivers = c.out_candidates if p.dest == 0 else (p.dest,)
-                inbox.extend((i, data) for i in receivers for data in out.packets[:1])
+                inbox.extend((i, data) for i in receivers)
     return np.array(history)
 
 
@@ -54,13 +54,17 @@ def lines_of_many_degrees():
     return parse_scenario(doc, "lines of many degrees")
 
 
-@pytest.mark.parametrize("comm", ["etc", "periodic:10"])
+@pytest.mark.parametrize("comm", ["etc", "periodic:1000"])
 @pytest.mark.parametrize("which", ["paper", "lines"])
 def test_batched_and_single_agree(comm, which):
+    """The same floats, through arrival (t_f + 1 s); at 1 kHz 20 samples a tick, more than the compiled
+    step's buffer holds, so ``Coordinator.finish`` integrates on alone."""
     scenario = load_scenario(PAPER) if which == "paper" else lines_of_many_degrees()
     single, batched = fly(scenario, comm, False), fly(scenario, comm, True)
     assert single.shape == batched.shape
-    assert np.max(np.abs(single - batched)) <= 1e-9
+    assert np.array_equal(single, batched)
+    ticks = single[single[:, 0] == 0]
+    assert np.all(ticks[ticks[:, 2] > scenario.t_f + 0.5, 3] == scenario.t_f), "every agent must arrive"
     samples = single[single[:, 0] == 1]
     assert len(samples) >= 5 and len(set(samples[:, 1])) >= 3, "the run must take samples to compare"
 
