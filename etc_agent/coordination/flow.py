@@ -1,5 +1,6 @@
 """eq. dyn1 integrated over one tick, with the event trigger located on the way: the compiled core of
-:meth:`etc_agent.coordination.coordinator.Coordinator.advance` (``network.jit``), one agent per call.
+:meth:`etc_agent.coordination.coordinator.Coordinator.advance` (``network.jit``): :func:`advance` for one
+agent, :func:`advance_rows` for the rows of a batch (``etc_agent.coordination.batch``).
 
 From the state ``(t, gamma, gamma')`` to ``t_end`` (the module docstring of ``coordinator.py`` states
 the rules): RK4 sub-steps of at most ``substep_s`` that land on every digraph switch, pace change and

@@ -60,9 +60,10 @@ def _de_casteljau_split(q: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray
     return left, right
 
 
-#: Scalar evaluation inside the interval uses the Taylor form about its middle up to this degree (two
-#: numpy operations instead of five; its rounding error, ~1e-13 of the control points' scale at degree 10,
-#: grows with the degree, so higher degrees keep the Bernstein form).  The end points stay exact.
+#: Scalar evaluation inside the interval uses the Taylor form about its middle up to this degree (one
+#: multiply-add per coefficient, Horner's scheme, against a power and a binomial weight per control point;
+#: the coefficients' rounding grows with the degree, ~1e-13 of the control points' scale at degree 10, so
+#: higher degrees keep the Bernstein form).  The end points stay exact.
 TAYLOR_MAX_DEGREE = 16
 
 
