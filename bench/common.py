@@ -78,13 +78,15 @@ def fly(
     margin_s: float = 1.0,
     keep_samples: bool = False,
     on_tick: Callable | None = None,
+    personality: str = "ardupilot",
 ) -> Timed:
-    """Fly ``sc`` in process: ``vehicles='sitl'`` (SITL cores from the run-up, as ``etc-fleet run
-    --inprocess``) or ``'prescribed'`` (perfect followers with decaying offsets, from t = 0)."""
+    """Fly ``sc`` in process: ``vehicles='sitl'`` (SITL cores of ``personality`` from the run-up, as
+    ``etc-fleet run --inprocess``) or ``'prescribed'`` (perfect followers with decaying offsets, from
+    t = 0)."""
     agents = {v.id: AgentCore(sc, v.id, comm) for v in sc.vehicles}
     if vehicles == "sitl":
         t0 = -(max(a.runup.duration for a in agents.values()) + 1.0)
-        models = sitl_vehicles(sc, agents, t0)
+        models = sitl_vehicles(sc, agents, t0, personality=personality)
     else:
         t0, models = 0.0, prescribed_vehicles(sc)
     w = time.perf_counter()
